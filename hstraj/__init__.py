@@ -1,0 +1,75 @@
+"""hstraj: minimum-time, smooth joint trajectories through via points by harmony search.
+
+Chen, Yan, Wei and Wang, "Optimal trajectory planning for industrial robots using harmony
+search algorithm", Industrial Robot 40(5), 2013, made into a toolkit:
+
+    >>> import hstraj
+    >>> result = hstraj.plan(hstraj.bundled_case_path(), spline="quintic", method="nhs", seed=1)
+    >>> result.total_time, result.feasible
+
+Heavy dependencies (Pinocchio, matplotlib, meshcat) load only when the names that need
+them are first used.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from hstraj._version import __version__
+from hstraj.case import Case, bundled_case_path, load_case
+from hstraj.errors import HstrajError
+from hstraj.limits import Boundary, Limits
+
+if TYPE_CHECKING:
+    from hstraj.animation import export_html
+    from hstraj.ik import solve_ik
+    from hstraj.planner import PlanResult, plan
+    from hstraj.plotting import plot_profiles
+    from hstraj.robot import Robot, load_robot
+    from hstraj.spline import interpolate
+    from hstraj.trajectory import Trajectory
+
+__all__ = [
+    "Boundary",
+    "Case",
+    "HstrajError",
+    "Limits",
+    "PlanResult",
+    "Robot",
+    "Trajectory",
+    "__version__",
+    "bundled_case_path",
+    "export_html",
+    "interpolate",
+    "load_case",
+    "load_robot",
+    "plan",
+    "plot_profiles",
+    "solve_ik",
+]
+
+_LAZY = {
+    "export_html": "hstraj.animation",
+    "solve_ik": "hstraj.ik",
+    "PlanResult": "hstraj.planner",
+    "plan": "hstraj.planner",
+    "plot_profiles": "hstraj.plotting",
+    "Robot": "hstraj.robot",
+    "load_robot": "hstraj.robot",
+    "interpolate": "hstraj.spline",
+    "Trajectory": "hstraj.trajectory",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'hstraj' has no attribute '{name}'")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

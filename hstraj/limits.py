@@ -1,0 +1,118 @@
+"""Kinematic limits and boundary conditions of a planning problem (radians inside)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hstraj.errors import CaseError
+
+FloatArray = NDArray[np.float64]
+
+
+def _vector(value: ArrayLike, name: str, n: int | None, *, positive: bool) -> FloatArray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
+        want = f"({n},)" if n is not None else "a 1-D list"
+        raise CaseError(f"must have shape {want}, got {arr.shape}", key=name)
+    if not np.all(np.isfinite(arr)):
+        raise CaseError("must hold finite numbers (no NaN or inf)", key=name)
+    if positive and not np.all(arr > 0):
+        bad = [int(i) for i in np.flatnonzero(~(arr > 0))]
+        raise CaseError(f"must be > 0 for every joint; joints {bad} are not", key=name)
+    arr = arr.copy()
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per-joint limits of the planned joints.
+
+    Attributes:
+        velocity: max |velocity| (n_joints,) [rad/s].
+        acceleration: max |acceleration| (n_joints,) [rad/s^2].
+        jerk: max |jerk| (n_joints,) [rad/s^3].
+        position_lower: lower joint bound (n_joints,) [rad], or None for unbounded.
+        position_upper: upper joint bound (n_joints,) [rad], or None for unbounded.
+    """
+
+    velocity: FloatArray
+    acceleration: FloatArray
+    jerk: FloatArray
+    position_lower: FloatArray | None = None
+    position_upper: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.velocity).shape[0] if np.ndim(self.velocity) == 1 else None
+        object.__setattr__(self, "velocity", _vector(self.velocity, "velocity", n, positive=True))
+        for name in ("acceleration", "jerk"):
+            object.__setattr__(self, name, _vector(getattr(self, name), name, n, positive=True))
+        for name in ("position_lower", "position_upper"):
+            value = getattr(self, name)
+            if value is not None:
+                arr = np.asarray(value, dtype=float)
+                if arr.shape != (n,) or np.any(np.isnan(arr)):
+                    raise CaseError(f"must have shape ({n},) without NaN", key=name)
+                arr = arr.copy()
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
+        lo, hi = self.position_lower, self.position_upper
+        if lo is not None and hi is not None and np.any(lo > hi):
+            bad = [int(i) for i in np.flatnonzero(lo > hi)]
+            raise CaseError(f"lower position limit above upper for joints {bad}", key="position")
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints these limits apply to."""
+        return int(self.velocity.shape[0])
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """Start and end velocity and acceleration of every joint (Eq. 9).
+
+    Cubic splines use the velocities only; quintic splines use all four.
+
+    Attributes:
+        start_velocity: (n_joints,) [rad/s].
+        end_velocity: (n_joints,) [rad/s].
+        start_acceleration: (n_joints,) [rad/s^2].
+        end_acceleration: (n_joints,) [rad/s^2].
+    """
+
+    start_velocity: FloatArray
+    end_velocity: FloatArray
+    start_acceleration: FloatArray = field(default=None)  # type: ignore[assignment]
+    end_acceleration: FloatArray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        n = int(np.asarray(self.start_velocity).size)
+        for name in ("start_acceleration", "end_acceleration"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.zeros(n))
+        for name in ("start_velocity", "end_velocity", "start_acceleration", "end_acceleration"):
+            object.__setattr__(self, name, _vector(getattr(self, name), name, n, positive=False))
+
+    @classmethod
+    def rest(cls, n_joints: int) -> Boundary:
+        """Rest-to-rest boundary: zero velocity and acceleration at both ends."""
+        zeros = np.zeros(n_joints)
+        return cls(zeros, zeros, zeros, zeros)
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return int(self.start_velocity.shape[0])
+
+    @property
+    def is_rest(self) -> bool:
+        """True when every boundary velocity and acceleration is zero."""
+        return bool(
+            not np.any(self.start_velocity)
+            and not np.any(self.end_velocity)
+            and not np.any(self.start_acceleration)
+            and not np.any(self.end_acceleration)
+        )
