@@ -1,0 +1,290 @@
+"""The ``hstraj`` command line: ``hstraj plan``, ``hstraj demo``, ``hstraj ik``.
+
+Errors print one line on stderr and exit with status 2 (1 for an infeasible plan, 130 when
+interrupted); ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from hstraj._version import __version__
+from hstraj.errors import HstrajError, OutputError
+
+DEFAULT_RATE = 250.0
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return value
+
+
+def _add_planning_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--method", choices=["nhs", "ihs", "hs", "sqp"], default="nhs",
+                   help="optimizer (default: nhs, the paper's new harmony search)")
+    p.add_argument("--seed", type=_nonnegative_int, default=1,
+                   help="random seed; the same seed gives the same plan (default: 1)")
+    p.add_argument("--max-evals", type=_positive_int, default=20_000,
+                   help="budget of candidate evaluations (default: 20000)")
+    p.add_argument("--stop-below", type=_positive_float, default=None, metavar="T",
+                   help="stop once the total time is below T seconds (the paper's Table V rule)")
+    p.add_argument("--limit-mode", choices=["scaled", "penalty"], default="scaled",
+                   help="scaled: time-scale every candidate onto its limits (default); "
+                        "penalty: the paper's, infeasible candidates penalised")
+    p.add_argument("--rate", type=_positive_float, default=DEFAULT_RATE, metavar="HZ",
+                   help="sample rate of trajectory.csv/json (default: 250 Hz)")
+    p.add_argument("--no-html", action="store_true", help="skip animation.html")
+    p.add_argument("--no-plots", action="store_true", help="skip profiles.png/.svg")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``hstraj`` command."""
+    parser = argparse.ArgumentParser(
+        prog="hstraj",
+        description="Minimum-time B-spline joint trajectories through via points "
+                    "(harmony search, Chen et al. 2013).",
+    )
+    parser.add_argument("--version", action="version", version=f"hstraj {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("plan", help="plan a case file into result.json, samples, plots, HTML")
+    p.add_argument("case", type=Path, help="the case file (TOML)")
+    p.add_argument("--spline", choices=["quintic", "cubic"], default="quintic",
+                   help="spline degree (default: quintic)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder (default: ./hstraj-out/<case name>/)")
+    _add_planning_options(p)
+
+    d = sub.add_parser("demo", help="plan the shipped QH165 case, cubic and quintic")
+    d.add_argument("--out", type=Path, default=Path("hstraj-out") / "demo", metavar="DIR",
+                   help="output folder (default: ./hstraj-out/demo/)")
+    _add_planning_options(d)
+
+    k = sub.add_parser("ik", help="print the joint via points of a case (inverse kinematics)")
+    k.add_argument("case", type=Path, help="the case file (TOML)")
+    k.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "plan":
+            return _cmd_plan(args)
+        if args.command == "demo":
+            return _cmd_demo(args)
+        return _cmd_ik(args)
+    except KeyboardInterrupt:
+        print("hstraj: interrupted; no partial file was left behind", file=sys.stderr)
+        return 130
+    except HstrajError as exc:
+        if args.debug:
+            raise
+        print(f"hstraj: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug of ours: still one line unless --debug
+        if args.debug:
+            raise
+        print(
+            f"hstraj: internal error ({type(exc).__name__}: {_one_line(str(exc))}); "
+            "rerun with --debug for the traceback",
+            file=sys.stderr,
+        )
+        return 3
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+# -- commands ------------------------------------------------------------------------------
+
+
+def _cmd_ik(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from hstraj.case import load_case
+    from hstraj.planner import case_joint_via_points
+    from hstraj.robot import load_robot
+
+    case = load_case(args.case)
+    robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
+                       base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
+    q = case_joint_via_points(case, robot)
+    print(f"{case.name}: {robot.n_joints} joints ({', '.join(robot.joint_names)}), "
+          f"{q.shape[0]} via points, degrees:")
+    for i, row in enumerate(np.degrees(q)):
+        print(f"  {i}: " + "  ".join(f"{x:11.6f}" for x in row))
+    return 0
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from hstraj.case import load_case
+
+    case = load_case(args.case)
+    out = args.out if args.out is not None else Path("hstraj-out") / _safe_dirname(case.name)
+    _prepare_out(out)
+    result = _plan_one(case, args, args.spline)
+    written = write_outputs(result, out, rate=args.rate, html=not args.no_html,
+                            plots=not args.no_plots)
+    if not args.quiet:
+        print(result.summary())
+        print(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
+    return 0 if result.feasible else 1
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from hstraj.case import bundled_case_path, load_case
+    from hstraj.robot import load_robot
+
+    case = load_case(bundled_case_path())
+    out: Path = args.out
+    _prepare_out(out)
+    robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
+                       base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
+    results = []
+    status = 0
+    for spline in ("quintic", "cubic"):
+        result = _plan_one(case, args, spline, robot=robot)
+        results.append(result)
+        sub = out / spline
+        _prepare_out(sub)
+        written = write_outputs(result, sub, rate=args.rate, html=not args.no_html,
+                                plots=not args.no_plots)
+        if not args.quiet:
+            print(result.summary())
+            print(f"wrote {len(written)} files to {sub}/")
+        status = status or (0 if result.feasible else 1)
+    if not args.no_plots:
+        from hstraj.plotting import plot_comparison
+
+        plot_comparison(results, out / "comparison.png")
+        if not args.quiet:
+            print(f"wrote {out / 'comparison.png'}")
+    return status
+
+
+def _plan_one(case: Any, args: argparse.Namespace, spline: str, robot: Any = None) -> Any:
+    from hstraj.planner import plan
+
+    callback, close = _progress(args, f"{case.name} {spline} {args.method}")
+    try:
+        return plan(case, spline=spline, method=args.method, seed=args.seed,
+                    limit_mode=args.limit_mode, max_evals=args.max_evals,
+                    stop_below=args.stop_below, callback=callback, robot=robot)
+    finally:
+        close()
+
+
+def _progress(
+    args: argparse.Namespace, label: str, stream: TextIO | None = None
+) -> tuple[Callable[[Any], None] | None, Callable[[], None]]:
+    """A tqdm bar fed by the optimizer callback; none off a terminal or with --quiet."""
+    stream = sys.stderr if stream is None else stream
+    if args.quiet or not stream.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.max_evals, desc=label, unit="eval", file=stream, leave=False)
+
+    def callback(intermediate: Any) -> None:
+        nfev = int(getattr(intermediate, "nfev", bar.n) or 0)
+        fun = getattr(intermediate, "fun", None)
+        if nfev > bar.n:
+            bar.update(min(nfev, bar.total) - bar.n)
+        if fun is not None and math.isfinite(float(fun)):
+            bar.set_postfix_str(f"T={float(fun):.4f}s", refresh=False)
+
+    return callback, bar.close
+
+
+def _safe_dirname(name: str) -> str:
+    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("._")
+    return keep or "case"
+
+
+def _prepare_out(out: Path) -> None:
+    """Create the output folder and check it is writable before any work is done."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot create output folder {out}: {exc.strerror}; choose another with --out"
+        ) from None
+    if not out.is_dir():
+        raise OutputError(f"output path {out} exists and is not a folder; choose another --out")
+    from hstraj.io import atomic_write_text
+
+    probe = out / ".hstraj-write-test"
+    atomic_write_text(probe, "")
+    probe.unlink()
+
+
+def write_outputs(
+    result: Any, out: Path, *, rate: float = DEFAULT_RATE, html: bool = True, plots: bool = True
+) -> list[Path]:
+    """Write result.json, trajectory.csv/.json, profiles.png/.svg and animation.html.
+
+    Every file is written atomically (temporary name, then rename).
+
+    Returns:
+        The paths written.
+    """
+    from hstraj.io import atomic_write_text
+
+    written = []
+    path = out / "result.json"
+    atomic_write_text(path, json.dumps(result.to_dict(), indent=2) + "\n")
+    written.append(path)
+    result.trajectory.to_csv(out / "trajectory.csv", rate)
+    result.trajectory.to_json(out / "trajectory.json", rate)
+    written += [out / "trajectory.csv", out / "trajectory.json"]
+    if plots:
+        from hstraj.plotting import plot_profiles
+
+        plot_profiles(result, path=out / "profiles.png")
+        written += [out / "profiles.png", out / "profiles.svg"]
+    if html and result.robot is not None:
+        from hstraj.animation import export_result_html
+
+        export_result_html(result, out / "animation.html")
+        written.append(out / "animation.html")
+    return written
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,466 @@
+"""One call from a case to a planned minimum-time trajectory: `plan` and `plan_joints`."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hstraj.case import Case, load_case
+from hstraj.errors import CaseError, PlanningError
+from hstraj.harmony import HarmonyOptions, History, harmony_search
+from hstraj.limits import Boundary, Limits
+from hstraj.problem import LIMIT_MODES, RATIO_TOL, TimingProblem
+from hstraj.spline import interpolate
+from hstraj.sqp import sqp
+from hstraj.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from hstraj.robot import Robot
+
+FloatArray = NDArray[np.float64]
+
+METHODS = ("nhs", "ihs", "hs", "sqp")
+SPLINES = {"cubic": 3, "quintic": 5}
+#: The paper's SQP start (section 5): every interval 2.0 s.
+PAPER_SQP_START = 2.0
+DEFAULT_MAX_EVALS = 20_000
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planned trajectory and how it was found.
+
+    Attributes:
+        case_name: name of the case planned.
+        spline: "cubic" or "quintic".
+        method: "nhs", "ihs", "hs" or "sqp".
+        seed: the seed given (None: not seeded).
+        limit_mode: "scaled" or "penalty".
+        trajectory: the planned trajectory.
+        intervals: interval durations (n_via - 1,) [s].
+        via_times: times of the via points (n_via,) [s].
+        total_time: T = sum(intervals) [s].
+        peak_ratio: exact max |x| / limit per joint (n_joints,), for keys velocity,
+            acceleration, jerk.
+        position_range: exact min and max position of every joint (n_joints, 2) [rad].
+        feasible: True when the exact final check finds every limit met.
+        evaluations: candidate evaluations the optimizer spent.
+        wall_time: optimizer wall time [s].
+        history: convergence history (evaluations, best T so far, wall time).
+        joint_names: planned joints.
+        joint_via_points: via points in joint space (n_via, n_joints) [rad].
+        limits: the limits planned against.
+        lower_bounds: Eq. (14) lower bounds of the intervals (n_via - 1,) [s].
+        robot: the robot, when the plan came from a case (for animation), else None.
+        message: the optimizer's closing message.
+    """
+
+    case_name: str
+    spline: str
+    method: str
+    seed: int | None
+    limit_mode: str
+    trajectory: Trajectory
+    intervals: FloatArray
+    via_times: FloatArray
+    total_time: float
+    peak_ratio: dict[str, FloatArray]
+    position_range: FloatArray
+    feasible: bool
+    evaluations: int
+    wall_time: float
+    history: History
+    joint_names: tuple[str, ...]
+    joint_via_points: FloatArray
+    limits: Limits
+    lower_bounds: FloatArray
+    robot: Robot | None = field(default=None, repr=False)
+    message: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The result as JSON-ready data (radians and seconds), the ``result.json`` schema."""
+        from hstraj._version import __version__
+
+        lim = self.limits
+
+        def opt(a: FloatArray | None) -> list[float] | None:
+            return None if a is None else [float(x) for x in a]
+
+        return {
+            "hstraj_version": __version__,
+            "case": self.case_name,
+            "spline": self.spline,
+            "method": self.method,
+            "seed": self.seed,
+            "limit_mode": self.limit_mode,
+            "total_time": self.total_time,
+            "intervals": [float(x) for x in self.intervals],
+            "via_times": [float(x) for x in self.via_times],
+            "joint_names": list(self.joint_names),
+            "joint_via_points": [[float(x) for x in row] for row in self.joint_via_points],
+            "peak_ratio": {k: [float(x) for x in v] for k, v in self.peak_ratio.items()},
+            "position_range": [[float(lo), float(hi)] for lo, hi in self.position_range],
+            "limits": {
+                "velocity": opt(lim.velocity),
+                "acceleration": opt(lim.acceleration),
+                "jerk": opt(lim.jerk),
+                "position_lower": opt(lim.position_lower),
+                "position_upper": opt(lim.position_upper),
+            },
+            "lower_bounds": [float(x) for x in self.lower_bounds],
+            "evaluations": self.evaluations,
+            "optimizer_wall_time": self.wall_time,
+            "feasible": self.feasible,
+            "message": self.message,
+            "history": {
+                "evaluations": [int(x) for x in self.history.evaluations],
+                "best": [float(x) for x in self.history.best],
+                "wall_time": [float(x) for x in self.history.wall_time],
+            },
+            "units": {"angle": "rad", "time": "s"},
+        }
+
+    def summary(self) -> str:
+        """A few human-readable lines: T, intervals, peak ratios."""
+        lines = [
+            f"{self.case_name}: {self.spline} spline, {self.method} ({self.limit_mode}), "
+            f"T = {self.total_time:.5f} s, {'feasible' if self.feasible else 'INFEASIBLE'}",
+            "intervals [s]: " + ", ".join(f"{x:.5f}" for x in self.intervals),
+        ]
+        for key in ("velocity", "acceleration", "jerk"):
+            vals = ", ".join(f"{x:.3f}" for x in self.peak_ratio[key])
+            lines.append(f"peak/limit {key:<12}: {vals}")
+        lines.append(f"{self.evaluations} evaluations in {self.wall_time:.2f} s")
+        return "\n".join(lines)
+
+
+def plan(
+    case: Case | str | Path,
+    *,
+    spline: str = "quintic",
+    method: str = "nhs",
+    seed: int | None = None,
+    limit_mode: str = "scaled",
+    max_evals: int = DEFAULT_MAX_EVALS,
+    stop_below: float | None = None,
+    options: HarmonyOptions | None = None,
+    upper: ArrayLike | None = None,
+    x0: ArrayLike | None = None,
+    robot: Robot | None = None,
+    callback: Callable[[Any], None] | None = None,
+) -> PlanResult:
+    """Plan the minimum-time trajectory of a case.
+
+    Loads the robot, turns Cartesian via points into joint via points by inverse kinematics
+    (one branch, warm-started from ``[ik] seed``), then calls `plan_joints`.
+
+    Args:
+        case: a `Case`, or the path of a TOML case file.
+        spline: "quintic" or "cubic".
+        method: "nhs" (the paper's new HS), "ihs", "hs" or "sqp".
+        seed: seed of the optimizer's random numbers (same seed, same result).
+        limit_mode: "scaled" (default; time scaling, feasible by construction) or "penalty"
+            (the paper's: infeasible candidates rank below feasible ones). Non rest-to-rest
+            boundaries use "penalty".
+        max_evals: budget of candidate evaluations.
+        stop_below: stop as soon as the best total time is below this [s] (Table V rule).
+        options: harmony-search options (defaults: the paper's H=10, HMCR=0.95, PAR=0.35,
+            bw=0.1).
+        upper: upper bounds of the intervals (n_via - 1,) [s]; None for the default.
+        x0: start of SQP (n_via - 1,) [s]; None for the paper's {2.0, ...}.
+        robot: an already loaded robot for the case (skips loading it again).
+        callback: called with the optimizer's intermediate result; raise StopIteration to stop.
+
+    Returns:
+        The plan; ``feasible`` is the verdict of an exact final check.
+
+    Raises:
+        CaseError, RobotError, IKError, PlanningError: for bad input, naming the problem.
+    """
+    if not isinstance(case, Case):
+        case = load_case(case)
+    if robot is None:
+        from hstraj.robot import load_robot
+
+        robot = load_robot(
+            case.robot.urdf,
+            joint_names=case.robot.joint_names,
+            base_frame=case.robot.base_frame,
+            tip_frame=case.robot.tip_frame,
+        )
+    q_via = case_joint_via_points(case, robot)
+    limits = case_limits(case, robot)
+    _check_within_range(q_via, limits, robot.joint_names, case)
+    return plan_joints(
+        q_via,
+        limits,
+        spline=spline,
+        boundary=case.boundary,
+        method=method,
+        seed=seed,
+        limit_mode=limit_mode,
+        max_evals=max_evals,
+        stop_below=stop_below,
+        options=options,
+        upper=upper,
+        x0=x0,
+        joint_names=robot.joint_names,
+        case_name=case.name,
+        robot=robot,
+        callback=callback,
+    )
+
+
+def case_joint_via_points(case: Case, robot: Robot) -> FloatArray:
+    """Joint via points of a case (n_via, n_joints) [rad]: given, or by inverse kinematics."""
+    n = robot.n_joints
+    if case.via_q is not None:
+        if case.via_q.shape[1] != n:
+            raise CaseError(
+                f"via points have {case.via_q.shape[1]} joint values but the robot plans {n} "
+                f"joints ({', '.join(robot.joint_names)})",
+                file=case.path,
+                key="via_points",
+            )
+        return case.via_q
+    from hstraj.ik import pose_from_xyz_rpy, solve_ik
+
+    if case.via_xyz is None or case.via_rpy is None:
+        raise CaseError("has no via points", file=case.path, key="via_points")
+    poses = np.stack([pose_from_xyz_rpy(p, r) for p, r in zip(case.via_xyz, case.via_rpy)])
+    seed = case.ik_seed
+    if seed is None:
+        seed = np.clip(np.zeros(n), robot.lower, robot.upper)
+    elif seed.shape[0] != n:
+        raise CaseError(
+            f"has {seed.shape[0]} entries but the robot plans {n} joints", file=case.path,
+            key="ik.seed",
+        )
+    return np.asarray(solve_ik(robot, poses, seed).q)
+
+
+def case_limits(case: Case, robot: Robot) -> Limits:
+    """The limits a case plans against: the case's, else the URDF's (position, velocity)."""
+    n = robot.n_joints
+    for key, vec in (
+        ("limits.acceleration", case.acceleration),
+        ("limits.jerk", case.jerk),
+        ("limits.velocity", case.velocity),
+        ("robot.joint_limits.lower", case.robot.position_lower),
+        ("robot.joint_limits.upper", case.robot.position_upper),
+        ("robot.joint_limits.max_velocity", case.robot.max_velocity),
+    ):
+        if vec is not None and vec.shape[0] != n:
+            raise CaseError(
+                f"has {vec.shape[0]} entries but the robot plans {n} joints "
+                f"({', '.join(robot.joint_names)})",
+                file=case.path,
+                key=key,
+            )
+    velocity = case.velocity
+    if velocity is None:
+        velocity = case.robot.max_velocity if case.robot.max_velocity is not None else None
+    if velocity is None:
+        velocity = robot.velocity_limit
+        if not np.all(np.isfinite(velocity) & (velocity > 0)):
+            raise CaseError(
+                "the URDF gives no usable velocity limit for some joints; set limits.velocity",
+                file=case.path,
+                key="limits.velocity",
+            )
+    lower = case.robot.position_lower if case.robot.position_lower is not None else robot.lower
+    upper = case.robot.position_upper if case.robot.position_upper is not None else robot.upper
+    return Limits(velocity, case.acceleration, case.jerk, lower, upper)
+
+
+def _check_within_range(
+    q_via: FloatArray, limits: Limits, names: Sequence[str], case: Case
+) -> None:
+    lo, hi = limits.position_lower, limits.position_upper
+    for i, q in enumerate(q_via):
+        bad = np.zeros(q.shape, bool)
+        if lo is not None:
+            bad |= q < lo - 1e-12
+        if hi is not None:
+            bad |= q > hi + 1e-12
+        if np.any(bad):
+            j = int(np.flatnonzero(bad)[0])
+            raise CaseError(
+                f"via point {i} puts joint '{names[j]}' at {np.degrees(q[j]):.4f} deg, outside "
+                f"its range [{np.degrees(lo[j]) if lo is not None else -np.inf:.4f}, "
+                f"{np.degrees(hi[j]) if hi is not None else np.inf:.4f}] deg",
+                file=case.path,
+                key=f"via_points[{i}]",
+            )
+
+
+def plan_joints(
+    q_via: ArrayLike,
+    limits: Limits,
+    *,
+    spline: str = "quintic",
+    boundary: Boundary | None = None,
+    method: str = "nhs",
+    seed: int | None = None,
+    limit_mode: str = "scaled",
+    max_evals: int = DEFAULT_MAX_EVALS,
+    stop_below: float | None = None,
+    options: HarmonyOptions | None = None,
+    upper: ArrayLike | None = None,
+    x0: ArrayLike | None = None,
+    joint_names: Sequence[str] | None = None,
+    case_name: str = "joints",
+    robot: Robot | None = None,
+    callback: Callable[[Any], None] | None = None,
+) -> PlanResult:
+    """Plan the minimum-time timing of joint via points (no robot model needed).
+
+    Args:
+        q_via: joint via points (n_via, n_joints) [rad].
+        limits: joint limits.
+        spline: "quintic" or "cubic".
+        boundary: boundary velocities/accelerations; None for rest to rest.
+        method, seed, limit_mode, max_evals, stop_below, options, upper, x0, callback: as
+            in `plan`.
+        joint_names: names of the joints (default joint_1 ... joint_n).
+        case_name: label of the result.
+        robot: the robot, kept in the result for animation.
+
+    Returns:
+        The plan.
+    """
+    if spline not in SPLINES:
+        raise PlanningError(f"spline must be one of {sorted(SPLINES)}, got {spline!r}")
+    if method not in METHODS:
+        raise PlanningError(f"method must be one of {METHODS}, got {method!r}")
+    if limit_mode not in LIMIT_MODES:
+        raise PlanningError(f"limit_mode must be one of {LIMIT_MODES}, got {limit_mode!r}")
+    if not isinstance(max_evals, (int, np.integer)) or max_evals < 1:
+        raise PlanningError(f"max_evals must be a positive integer, got {max_evals!r}")
+    if stop_below is not None and not (np.isfinite(stop_below) and stop_below > 0):
+        raise PlanningError(f"stop_below must be a positive number of seconds, got {stop_below}")
+    q_via = np.asarray(q_via, dtype=float)
+    if q_via.ndim != 2 or q_via.shape[0] < 2:
+        raise PlanningError(f"q_via must have shape (n_via >= 2, n_joints), got {q_via.shape}")
+    if not np.all(np.isfinite(q_via)):
+        raise PlanningError("q_via holds NaN or inf")
+    n = q_via.shape[1]
+    names = tuple(joint_names) if joint_names is not None else tuple(
+        f"joint_{j + 1}" for j in range(n)
+    )
+    if len(names) != n:
+        raise PlanningError(f"{len(names)} joint names for {n} joints")
+    degree = SPLINES[spline]
+    if boundary is not None and boundary.is_rest:
+        boundary = None
+    if boundary is not None and limit_mode == "scaled":
+        limit_mode = "penalty"  # time scaling needs rest-to-rest boundaries
+    problem = TimingProblem(q_via, limits, degree, boundary, limit_mode=limit_mode, upper=upper)
+
+    start = time.perf_counter()
+    if method == "sqp":
+        start_x = (
+            np.full(problem.n_vars, PAPER_SQP_START) if x0 is None else np.asarray(x0, float)
+        )
+        opt = sqp(
+            lambda x: float(np.sum(x)),
+            start_x,
+            problem.bounds,
+            constraints=problem.constraints,
+            jac=lambda x: np.ones_like(x),
+            max_evals=max_evals,
+            stop_below=stop_below,
+            callback=callback,
+        )
+        dt_best = np.asarray(opt.x, dtype=float)
+    else:
+        opts = options if options is not None else HarmonyOptions()
+        opts = _with_budget(opts, max_evals, stop_below)
+        opt = harmony_search(
+            problem.objective,
+            problem.bounds,
+            variant=method,
+            options=opts,
+            seed=seed,
+            feasible=problem.feasible if limit_mode == "penalty" else None,
+            batch_func=problem.objective_batch,
+            callback=callback,
+        )
+        dt_best = problem.to_intervals(opt.x)
+    wall = time.perf_counter() - start
+    return _finish(
+        q_via, dt_best, limits, degree, boundary, names, problem, opt, wall, method, spline,
+        seed, limit_mode, case_name, robot,
+    )
+
+
+def _with_budget(opts: HarmonyOptions, max_evals: int, stop_below: float | None) -> HarmonyOptions:
+    from dataclasses import replace
+
+    return replace(opts, max_evals=int(max_evals), stop_below=stop_below)
+
+
+def _finish(
+    q_via: FloatArray,
+    dt: FloatArray,
+    limits: Limits,
+    degree: int,
+    boundary: Boundary | None,
+    names: tuple[str, ...],
+    problem: TimingProblem,
+    opt: Any,
+    wall: float,
+    method: str,
+    spline: str,
+    seed: int | None,
+    limit_mode: str,
+    case_name: str,
+    robot: Robot | None,
+) -> PlanResult:
+    # The final, exact check is made on a spline built afresh, not on the optimizer's numbers.
+    traj_spline = interpolate(q_via, dt, degree, boundary)
+    peaks = traj_spline.peaks()
+    ratios = {
+        "velocity": peaks.velocity / limits.velocity,
+        "acceleration": peaks.acceleration / limits.acceleration,
+        "jerk": peaks.jerk / limits.jerk,
+    }
+    pos = np.column_stack([peaks.position_min, peaks.position_max])
+    feasible = bool(
+        np.all(np.isfinite(dt))
+        and max(float(r.max()) for r in ratios.values()) <= 1.0 + RATIO_TOL
+        and (limits.position_lower is None or np.all(pos[:, 0] >= limits.position_lower))
+        and (limits.position_upper is None or np.all(pos[:, 1] <= limits.position_upper))
+    )
+    message = str(getattr(opt, "message", ""))
+    if not feasible:
+        message = f"{message}; the best timing found breaks a limit (see peak_ratio)".lstrip("; ")
+    return PlanResult(
+        case_name=case_name,
+        spline=spline,
+        method=method,
+        seed=seed,
+        limit_mode=limit_mode,
+        trajectory=Trajectory(traj_spline, names),
+        intervals=dt,
+        via_times=np.asarray(traj_spline.via_times, dtype=float),
+        total_time=float(dt.sum()),
+        peak_ratio=ratios,
+        position_range=pos,
+        feasible=feasible,
+        evaluations=int(problem.evaluations),
+        wall_time=wall,
+        history=opt.history,
+        joint_names=names,
+        joint_via_points=q_via,
+        limits=limits,
+        lower_bounds=problem.lower.copy(),
+        robot=robot,
+        message=message,
+    )
