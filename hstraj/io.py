@@ -90,7 +90,9 @@ def _check_target(path: Path) -> None:
     if path.name in ("", ".", ".."):
         raise OutputError(f"cannot write '{path}': the path has no file name")
     if path.is_dir():
-        raise OutputError(f"cannot write '{path}': the path is an existing folder; give a file name")
+        raise OutputError(
+            f"cannot write '{path}': the path is an existing folder; give a file name"
+        )
 
 
 @contextmanager
@@ -152,9 +154,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
         OutputError: the file cannot be written; the message names the path and the fix.
     """
     if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise OutputError(
-            f"cannot write '{path}': data must be bytes, got {type(data).__name__}"
-        )
+        raise OutputError(f"cannot write '{path}': data must be bytes, got {type(data).__name__}")
     target = Path(path)
     with atomic_path(target) as temp:
         with open(temp, "wb") as handle:
@@ -162,9 +162,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     return target
 
 
-def atomic_write_text(
-    path: str | os.PathLike[str], text: str, *, encoding: str = "utf-8"
-) -> Path:
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, encoding: str = "utf-8") -> Path:
     """Write ``text`` to ``path`` atomically; newlines are written as given (no translation).
 
     Args:
@@ -183,5 +181,7 @@ def atomic_write_text(
     try:
         data = text.encode(encoding)
     except (UnicodeEncodeError, LookupError) as exc:
-        raise OutputError(f"cannot write '{path}': cannot encode the text as {encoding}: {exc}") from exc
+        raise OutputError(
+            f"cannot write '{path}': cannot encode the text as {encoding}: {exc}"
+        ) from exc
     return atomic_write_bytes(path, data)

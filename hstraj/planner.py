@@ -368,6 +368,9 @@ def plan_joints(
         start_x = (
             np.full(problem.n_vars, PAPER_SQP_START) if x0 is None else np.asarray(x0, float)
         )
+        if start_x.shape != (problem.n_vars,) or not np.all(np.isfinite(start_x)):
+            raise PlanningError(f"x0 must hold {problem.n_vars} finite intervals [s]")
+        start_x = np.clip(start_x, problem.lower, problem.upper)
         opt = sqp(
             lambda x: float(np.sum(x)),
             start_x,
@@ -403,7 +406,8 @@ def plan_joints(
 def _with_budget(opts: HarmonyOptions, max_evals: int, stop_below: float | None) -> HarmonyOptions:
     from dataclasses import replace
 
-    return replace(opts, max_evals=int(max_evals), stop_below=stop_below)
+    # The evaluation budget governs; NHS spends several evaluations per improvisation.
+    return replace(opts, max_evals=int(max_evals), max_iter=None, stop_below=stop_below)
 
 
 def _finish(

@@ -76,10 +76,11 @@ def _mutate(path: str, value: object) -> dict:
     tbl = raw
     for p in parents:
         tbl = tbl[int(p)] if isinstance(tbl, list) else tbl[p]
+    index = int(last) if isinstance(tbl, list) else last
     if value is _DELETE:
-        del tbl[last]
+        del tbl[index]
     else:
-        tbl[last] = value
+        tbl[index] = value
     return raw
 
 
@@ -104,7 +105,7 @@ BAD = [
     ("robot.urdf", "nowhere/robot.urdf", "robot.urdf", "not found"),
     ("robot.urdf", "example-robot-data:", "robot.urdf", "names no robot"),
     ("robot.joint_names", ["a", "a"], "robot.joint_names", "twice"),
-    ("robot.joint_limits.lower", [10.0] * 6, "robot.joint_limits", "below upper"),
+    ("robot.joint_limits.lower", [200.0] * 6, "robot.joint_limits", "below upper"),
     ("limits.veloctiy", [1.0] * 6, "limits", "unknown key"),
     ("ik.seed", [0.0] * 5, "ik.seed", "5 entries"),
     ("boundary.start_velocity", [0.0] * 7, "boundary.start_velocity", "7 entries"),

@@ -1,0 +1,332 @@
+"""Profile plots: position, velocity, acceleration and jerk of every joint against the limits.
+
+The layout is the paper's (Chen et al. 2013, Figs. 4-7): one panel per joint (columns)
+and per quantity (rows). Values are shown in degrees, since people read joint angles in
+degrees; the library itself works in radians. Limits are dashed red lines, via times are
+dotted grey lines, and via points are dots on the position panels.
+
+matplotlib is imported inside the functions (Agg canvas, no display needed); figures are
+plain :class:`matplotlib.figure.Figure` objects, not registered with pyplot, so nothing
+stays open after they are dropped.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hstraj.errors import OutputError
+from hstraj.io import atomic_path
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from hstraj.limits import Limits
+    from hstraj.trajectory import Trajectory
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["QUANTITIES", "plot_comparison", "plot_profiles", "plain_text"]
+
+#: Rows of the grid: (name, derivative order, unit shown).
+QUANTITIES = (
+    ("position", 0, "°"),
+    ("velocity", 1, "°/s"),
+    ("acceleration", 2, "°/s²"),
+    ("jerk", 3, "°/s³"),
+)
+
+LIMIT_STYLE: dict[str, Any] = {
+    "color": "tab:red",
+    "linestyle": "--",
+    "linewidth": 1.0,
+    "alpha": 0.8,
+}
+VIA_STYLE: dict[str, Any] = {"color": "0.55", "linestyle": ":", "linewidth": 0.8}
+LINE_STYLES = ("-", "-.", "--", ":")
+LINE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
+_SPLINE_NAMES = {3: "cubic", 5: "quintic"}
+
+
+def plain_text(text: object) -> str:
+    """Make ``text`` print literally in matplotlib: escape ``$`` so it cannot start mathtext."""
+    return str(text).replace("$", r"\$")
+
+
+def _trajectory_of(item: Any) -> Trajectory:
+    traj = getattr(item, "trajectory", item)
+    for attr in ("duration", "via_times", "joint_names", "degree"):
+        if not hasattr(traj, attr):
+            raise OutputError(
+                f"cannot plot {type(item).__name__}: pass a PlanResult or a Trajectory"
+            )
+    return traj
+
+
+def _spline_name(item: Any, traj: Trajectory) -> str:
+    name = getattr(item, "spline", None)
+    if isinstance(name, str) and name:
+        return name
+    return _SPLINE_NAMES.get(traj.degree, f"degree-{traj.degree}")
+
+
+def _dense(traj: Trajectory, per_piece: int = 60) -> tuple[FloatArray, list[FloatArray]]:
+    """Times and the four derivatives, sampled piece by piece between the breakpoints.
+
+    Each piece is sampled from its start up to just before its end, so the jumps of a
+    cubic's jerk at the knots show as vertical steps instead of being smeared.
+    """
+    duration = traj.duration
+    knots = getattr(traj.spline, "knots", None)
+    breaks = np.asarray(traj.via_times, dtype=float) if knots is None else np.asarray(knots)
+    breaks = np.unique(np.clip(np.concatenate([breaks, [0.0, duration]]), 0.0, duration))
+    pieces = []
+    for a, b in zip(breaks[:-1], breaks[1:], strict=True):
+        if b - a <= 1e-12 * max(1.0, duration):
+            continue
+        inner = np.linspace(a, b, per_piece + 1)[:-1]
+        pieces.append(np.append(inner, b - 1e-9 * (b - a)))
+    t = np.concatenate(pieces + [np.array([duration])])
+    return t, [traj(t, order) for order in range(4)]
+
+
+def _limit_values(limits: Limits | None, n_joints: int) -> dict[str, list[tuple[float, ...]]]:
+    """Per quantity, the limit values [deg...] to draw for each joint."""
+    out: dict[str, list[tuple[float, ...]]] = {q[0]: [()] * n_joints for q in QUANTITIES}
+    if limits is None:
+        return out
+    if limits.n_joints != n_joints:
+        raise OutputError(
+            f"cannot plot: the limits are for {limits.n_joints} joints, the trajectory has "
+            f"{n_joints}"
+        )
+    for name, attr in (
+        ("velocity", "velocity"),
+        ("acceleration", "acceleration"),
+        ("jerk", "jerk"),
+    ):
+        values = np.degrees(np.asarray(getattr(limits, attr), dtype=float))
+        out[name] = [(float(-v), float(v)) for v in values]
+    lower, upper = limits.position_lower, limits.position_upper
+    pos: list[tuple[float, ...]] = []
+    for j in range(n_joints):
+        vals = []
+        for bound in (lower, upper):
+            if bound is not None and math.isfinite(float(bound[j])):
+                vals.append(math.degrees(float(bound[j])))
+        pos.append(tuple(vals))
+    out["position"] = pos
+    return out
+
+
+def _draw_limits(ax: Axes, quantity: str, values: tuple[float, ...], data: FloatArray) -> None:
+    for value in values:
+        line = ax.axhline(value, **LIMIT_STYLE)
+        line.set_gid(f"limit:{quantity}")
+    lo, hi = float(np.min(data)), float(np.max(data))
+    span = max(hi - lo, 1e-9)
+    if quantity == "position":
+        # joint ranges (e.g. +-185 deg) dwarf the motion: keep the view on the motion and
+        # name the range in the corner when a bound is out of view
+        view = (lo - 0.15 * span, hi + 0.15 * span)
+        ax.set_ylim(*view)
+        hidden = [v for v in values if not view[0] <= v <= view[1]]
+        if hidden:
+            ax.text(
+                0.02,
+                0.97,
+                "range " + ", ".join(f"{v:.0f}°" for v in sorted(values)),
+                transform=ax.transAxes,
+                fontsize=7,
+                va="top",
+                color=LIMIT_STYLE["color"],
+            )
+    elif values:
+        top = max(max(abs(v) for v in values), abs(lo), abs(hi))
+        ax.set_ylim(-1.12 * top, 1.12 * top)
+
+
+def _grid(n_joints: int, joint_names: Sequence[str]) -> tuple[Figure, NDArray[Any]]:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1.0 + 2.7 * n_joints, 9.0), layout="constrained")
+    axes = fig.subplots(len(QUANTITIES), n_joints, sharex=True, squeeze=False)
+    for j, name in enumerate(joint_names):
+        axes[0, j].set_title(plain_text(name), fontsize=10)
+        axes[-1, j].set_xlabel("time [s]")
+    for i, (quantity, _, unit) in enumerate(QUANTITIES):
+        axes[i, 0].set_ylabel(f"{quantity} [{unit}]")
+    for ax in axes.flat:
+        ax.grid(True, linewidth=0.3, alpha=0.5)
+        ax.tick_params(labelsize=8)
+    return fig, axes
+
+
+def _save(fig: Figure, path: str | os.PathLike[str]) -> list[Path]:
+    """Write ``<stem>.png`` and ``<stem>.svg`` atomically; return both paths."""
+    target = Path(path)
+    stem = target.with_suffix("") if target.suffix.lower() in (".png", ".svg") else target
+    written = []
+    for fmt in ("png", "svg"):
+        out = stem.with_name(f"{stem.name}.{fmt}")
+        with atomic_path(out) as temp:
+            fig.savefig(temp, format=fmt, dpi=120)
+        written.append(out)
+    return written
+
+
+def plot_profiles(
+    result_or_traj: Any,
+    limits: Limits | None = None,
+    path: str | os.PathLike[str] | None = None,
+    *,
+    title: str | None = None,
+) -> Figure:
+    """Plot position, velocity, acceleration and jerk of every joint (Figs. 4-7 layout).
+
+    Args:
+        result_or_traj: a ``PlanResult`` (its ``trajectory``, ``limits``, ``case_name``,
+            ``spline`` and ``method`` are used) or a ``Trajectory``.
+        limits: limits to draw as dashed lines (velocity, acceleration, jerk as +-limit,
+            position range when given); default: ``result.limits`` when there is one.
+        path: when given, the figure is written to ``<stem>.png`` and ``<stem>.svg``
+            (a ``.png``/``.svg`` suffix on ``path`` is replaced; any other is kept).
+        title: figure title; default names the case, spline, method and total time.
+
+    Returns:
+        The figure: ``4 x n_joints`` axes, row-major (position, velocity, acceleration,
+        jerk), in degrees.
+
+    Raises:
+        OutputError: bad input or a file cannot be written.
+    """
+    traj = _trajectory_of(result_or_traj)
+    if limits is None:
+        limits = getattr(result_or_traj, "limits", None)
+    names = traj.joint_names
+    n = len(names)
+    limit_values = _limit_values(limits, n)
+    t, values = _dense(traj)
+    via_t = np.asarray(traj.via_times, dtype=float)
+    via_q = np.degrees(np.asarray(traj.via_points, dtype=float))
+
+    fig, axes = _grid(n, names)
+    for i, (quantity, order, _) in enumerate(QUANTITIES):
+        data = np.degrees(values[order])
+        for j in range(n):
+            ax = axes[i, j]
+            for tv in via_t:
+                ax.axvline(tv, **VIA_STYLE).set_gid("via")
+            ax.plot(t, data[:, j], color=LINE_COLORS[0], linewidth=1.3, gid="profile")
+            if order == 0:
+                ax.plot(via_t, via_q[:, j], "o", color="k", markersize=3.5, gid="via_points")
+            _draw_limits(ax, quantity, limit_values[quantity][j], data[:, j])
+            ax.set_xlim(0.0, traj.duration)
+
+    if title is None:
+        parts = []
+        case = getattr(result_or_traj, "case_name", None)
+        if case:
+            parts.append(str(case))
+        spline = _spline_name(result_or_traj, traj) + " B-spline"
+        method = getattr(result_or_traj, "method", None)
+        parts.append(f"{spline}, {method}" if method else spline)
+        title = " — ".join(parts) + f":  T = {traj.duration:.4f} s"
+    fig.suptitle(plain_text(title))
+    if limits is not None:
+        fig.supxlabel(
+            "dashed: limits    dotted: via times    dots: via points", fontsize=8, color="0.35"
+        )
+    if path is not None:
+        _save(fig, path)
+    return fig
+
+
+def plot_comparison(
+    results: Sequence[Any],
+    path: str | os.PathLike[str] | None = None,
+    *,
+    limits: Limits | None = None,
+    labels: Sequence[str] | None = None,
+) -> Figure:
+    """Overlay several trajectories (e.g. cubic against quintic) as in Figs. 4-7 of the paper.
+
+    Args:
+        results: ``PlanResult`` objects or ``Trajectory`` objects over the same joints
+            (one to four).
+        path: when given, written to ``<stem>.png`` and ``<stem>.svg``.
+        limits: limits to draw; default: the first result's ``limits``.
+        labels: legend labels; default: spline name (``result.spline`` or the degree).
+            The total time is always appended.
+
+    Returns:
+        The figure: ``4 x n_joints`` axes, one line style per result, a legend with each
+        total time.
+
+    Raises:
+        OutputError: no results, more than four, different joints, or a write failure.
+    """
+    items = list(results)
+    if not 1 <= len(items) <= len(LINE_STYLES):
+        raise OutputError(
+            f"plot_comparison takes 1 to {len(LINE_STYLES)} results, got {len(items)}"
+        )
+    trajs = [_trajectory_of(item) for item in items]
+    names = trajs[0].joint_names
+    for traj in trajs[1:]:
+        if traj.joint_names != names:
+            raise OutputError(
+                "cannot compare trajectories over different joints: "
+                f"{list(names)} vs {list(traj.joint_names)}"
+            )
+    if labels is not None and len(labels) != len(items):
+        raise OutputError(f"{len(labels)} labels for {len(items)} results")
+    if limits is None:
+        limits = getattr(items[0], "limits", None)
+    n = len(names)
+    limit_values = _limit_values(limits, n)
+    dense = [_dense(traj) for traj in trajs]
+
+    fig, axes = _grid(n, names)
+    t_end = max(traj.duration for traj in trajs)
+    for i, (quantity, order, _) in enumerate(QUANTITIES):
+        stacked = np.concatenate([np.degrees(v[order]) for _, v in dense])
+        for j in range(n):
+            ax = axes[i, j]
+            for k, (traj, (t, values)) in enumerate(zip(trajs, dense, strict=True)):
+                style = {"color": LINE_COLORS[k], "linestyle": LINE_STYLES[k], "linewidth": 1.3}
+                ax.plot(t, np.degrees(values[order][:, j]), gid=f"profile:{k}", **style)
+                if order == 0:
+                    ax.plot(
+                        traj.via_times,
+                        np.degrees(traj.via_points[:, j]),
+                        "o",
+                        color=LINE_COLORS[k],
+                        markersize=3.0,
+                        gid=f"via_points:{k}",
+                    )
+            _draw_limits(ax, quantity, limit_values[quantity][j], stacked[:, j])
+            ax.set_xlim(0.0, t_end)
+
+    handles = [
+        line for line in axes[0, 0].get_lines() if str(line.get_gid()).startswith("profile:")
+    ]
+    legend = []
+    for k, (item, traj) in enumerate(zip(items, trajs, strict=True)):
+        base = labels[k] if labels is not None else _spline_name(item, traj)
+        legend.append(plain_text(f"{base}:  T = {traj.duration:.4f} s"))
+    fig.legend(handles, legend, loc="outside lower center", ncols=len(legend), fontsize=9)
+    case = getattr(items[0], "case_name", None)
+    head = f"{case} — " if case else ""
+    kinds = " vs ".join(_spline_name(i, t) for i, t in zip(items, trajs, strict=True))
+    fig.suptitle(plain_text(f"{head}{kinds} B-spline trajectories (dashed red: limits)"))
+    if path is not None:
+        _save(fig, path)
+    return fig

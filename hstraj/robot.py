@@ -1,0 +1,549 @@
+"""The robot to plan: a Pinocchio model with its planned joints, base frame and tip frame.
+
+`load_robot` reads a URDF file, or a robot of example-robot-data by name, into a `Robot`.
+Before Pinocchio sees a URDF, `validate_urdf` parses it with defusedxml (no DTD, no
+entities: a billion-laughs file or an external entity is refused at once) and checks that
+every mesh and texture it names resolves inside the robot's own folder or its package
+folders; Pinocchio then builds the model from those very bytes, so the file cannot change
+in between. Only this module and `hstraj.ik` import Pinocchio.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from collections.abc import Iterator, Sequence
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+from xml.etree.ElementTree import ParseError
+
+import defusedxml.ElementTree as DefusedET
+import numpy as np
+import pinocchio as pin
+from defusedxml import DefusedXmlException
+from numpy.typing import ArrayLike, NDArray
+
+from hstraj.case import ERD_PREFIX
+from hstraj.errors import FrameNotFound, JointNotFound, RobotError
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["Robot", "load_robot", "resolve_resource", "validate_urdf"]
+
+_PACKAGE = "package://"
+
+
+def _inside(path: Path, roots: Sequence[Path]) -> bool:
+    return any(path == root or path.is_relative_to(root) for root in roots)
+
+
+def resolve_resource(filename: str, roots: Sequence[str | os.PathLike[str]]) -> Path:
+    """Resolve a mesh or texture file name of a URDF the way Pinocchio does, but safely.
+
+    Pinocchio joins a ``package://`` or relative name with each folder of ``roots`` in
+    order and takes the first file that exists; an absolute name is taken as it is. This
+    function finds the same file and refuses it unless it lies inside one of ``roots``
+    (symbolic links followed), so ``../../etc/passwd`` or ``/etc/passwd`` cannot be read.
+
+    Args:
+        filename: the ``filename`` attribute of a ``<mesh>`` or ``<texture>``.
+        roots: allowed folders, in search order: the URDF's folder first, then the package
+            folders (each one holds package folders: ``package://pkg/x`` is ``root/pkg/x``).
+
+    Returns:
+        The resolved absolute path of the file.
+
+    Raises:
+        RobotError: ``file://`` or another URI scheme, a path outside ``roots``, or no such file.
+    """
+    name = filename.strip()
+    allowed = [Path(r).resolve() for r in roots]
+    if name.lower().startswith("file://"):
+        raise RobotError(
+            f"mesh '{filename}': file:// URIs are refused; give a path relative to the URDF's "
+            "folder or a package:// URI"
+        )
+    if "://" in name and not name.startswith(_PACKAGE):
+        raise RobotError(
+            f"mesh '{filename}': only package:// URIs and plain paths are supported, not "
+            f"'{name.split('://', 1)[0]}://'"
+        )
+    rest = name[len(_PACKAGE):] if name.startswith(_PACKAGE) else name
+    if not rest:
+        raise RobotError(f"a mesh or texture has an empty file name ('{filename}'); fix the URDF")
+    if Path(rest).is_absolute():
+        if name.startswith(_PACKAGE):
+            raise RobotError(f"mesh '{filename}': a package:// URI needs a relative path after it")
+        candidates = [Path(rest)]
+    else:
+        candidates = [root / rest for root in allowed]
+    for candidate in candidates:
+        if candidate.exists():  # Pinocchio takes the first existing candidate
+            resolved = candidate.resolve()
+            if not _inside(resolved, allowed):
+                raise RobotError(
+                    f"mesh '{filename}' resolves to '{resolved}', outside the robot's folders "
+                    f"({', '.join(map(str, allowed))}); refused. Keep meshes inside the robot's "
+                    "folder, or pass their folder in search_dirs"
+                )
+            if not resolved.is_file():
+                raise RobotError(f"mesh '{filename}' resolves to '{resolved}', which is not a file")
+            return resolved
+    outside = [c for c in candidates if not _inside(Path(os.path.normpath(c)), allowed)]
+    if outside:
+        raise RobotError(
+            f"mesh '{filename}' points outside the robot's folders "
+            f"({', '.join(map(str, allowed))}); refused"
+        )
+    raise RobotError(
+        f"mesh '{filename}' not found in {', '.join(map(str, allowed))}; add its package folder "
+        "to search_dirs or fix the file name"
+    )
+
+
+def _parse_urdf(text: bytes, where: str) -> Any:
+    """Parse URDF bytes with defusedxml; RobotError on a DTD, entities or malformed XML."""
+    try:
+        root = DefusedET.fromstring(
+            text, forbid_dtd=True, forbid_entities=True, forbid_external=True
+        )
+    except DefusedXmlException as exc:
+        raise RobotError(
+            f"{where}: refused, the XML declares a DTD or entities ({type(exc).__name__}); "
+            "a URDF needs neither. Remove the <!DOCTYPE ...> block"
+        ) from None
+    except ParseError as exc:
+        raise RobotError(f"{where}: malformed XML ({exc}); fix the file") from None
+    if root.tag != "robot":
+        raise RobotError(f"{where}: the root element is <{root.tag}>, a URDF's is <robot>")
+    return root
+
+
+def _check_resources(root: Any, roots: Sequence[Path]) -> tuple[Path, ...]:
+    files = []
+    for element in root.iter():
+        if element.tag in ("mesh", "texture") and "filename" in element.attrib:
+            files.append(resolve_resource(element.attrib["filename"], roots))
+    return tuple(files)
+
+
+def validate_urdf(
+    path: str | os.PathLike[str], package_dirs: Sequence[str | os.PathLike[str]] = ()
+) -> tuple[Path, ...]:
+    """Check that a URDF file is safe to give to Pinocchio (or to any mesh loader).
+
+    The file is parsed with defusedxml with DTDs and entities forbidden, its root must be
+    ``<robot>``, and every ``<mesh>``/``<texture>`` file name must resolve (see
+    `resolve_resource`) inside the URDF's folder or one of ``package_dirs``.
+
+    Args:
+        path: the URDF file.
+        package_dirs: further allowed folders, searched after the URDF's own folder.
+
+    Returns:
+        The resolved mesh and texture files, in document order.
+
+    Raises:
+        RobotError: no such file, malformed or unsafe XML, or a refused mesh path.
+    """
+    return _checked_urdf(Path(path), package_dirs)[2]
+
+
+def _checked_urdf(
+    file: Path, package_dirs: Sequence[str | os.PathLike[str]]
+) -> tuple[bytes, Any, tuple[Path, ...], list[Path]]:
+    """Read and check a URDF once: its bytes, XML root, resource files and search folders."""
+    raw = _read_urdf(file)
+    root = _parse_urdf(raw, str(file))
+    roots = _search_roots(file, package_dirs)
+    return raw, root, _check_resources(root, roots), roots
+
+
+def _read_urdf(file: Path) -> bytes:
+    try:
+        return file.read_bytes()
+    except FileNotFoundError:
+        raise RobotError(f"URDF file '{file}' not found; check the path") from None
+    except IsADirectoryError:
+        raise RobotError(f"'{file}' is a folder, not a URDF file") from None
+    except OSError as exc:
+        raise RobotError(f"URDF file '{file}' cannot be read: {exc.strerror}") from None
+
+
+def _search_roots(file: Path, package_dirs: Sequence[str | os.PathLike[str]]) -> list[Path]:
+    roots = [file.resolve().parent]
+    for d in package_dirs:
+        r = Path(d).resolve()
+        if r not in roots:
+            roots.append(r)
+    return roots
+
+
+@contextlib.contextmanager
+def _captured_stderr() -> Iterator[list[str]]:
+    """Capture what C++ code (urdfdom) prints on file descriptor 2, to put it in our errors."""
+    out: list[str] = []
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield out  # no real stderr to redirect
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), fd)
+        try:
+            yield out
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode("utf-8", "replace"))
+
+
+def _erd_urdf(name: str) -> tuple[Path, list[Path]]:
+    """URDF path and package folders of an example-robot-data robot, without loading it."""
+    from example_robot_data.robots_loader import ROBOTS
+    from example_robot_data.utils import getModelPath
+
+    loader = ROBOTS.get(name)
+    if loader is None:
+        raise RobotError(
+            f"example-robot-data has no robot '{name}'; it has: {', '.join(sorted(ROBOTS))}"
+        )
+    if not loader.urdf_filename:
+        raise RobotError(
+            f"example-robot-data robot '{name}' is described in SDF, not URDF; hstraj loads "
+            "URDF only, choose another robot"
+        )
+    sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    try:
+        model_dir = Path(getModelPath(sub))
+    except OSError:
+        raise RobotError(
+            f"example-robot-data robot '{name}': file {sub} is not installed; reinstall "
+            "example-robot-data"
+        ) from None
+    # Its URDFs name meshes package://example-robot-data/robots/...: the package folder
+    # is two levels above the robots folder.
+    return model_dir / sub, [(model_dir / ".." / "..").resolve()]
+
+
+def _joint_kind(joint: Any) -> str | None:
+    """'bounded' (1 coordinate), 'continuous' (cos, sin) or None (not a 1-DoF joint)."""
+    if joint.nv != 1:
+        return None
+    if joint.nq == 1:
+        return "bounded"
+    if joint.nq == 2:
+        return "continuous"
+    return None
+
+
+class Robot:
+    """A Pinocchio model with the joints to plan and the frames the tool poses refer to.
+
+    Build one with `load_robot`. The full model keeps every joint; the planned joints are a
+    subset (in the order given), the others stay at their neutral value. Continuous joints
+    (URDF ``continuous``: Pinocchio stores cos and sin) are planned by their angle and have
+    infinite position limits.
+
+    Attributes:
+        model: the full ``pin.Model``.
+        data: its ``pin.Data`` (scratch space, rewritten by every call).
+        joint_names: planned joints, (n_joints,) tuple.
+        n_joints: number of planned joints.
+        base_frame: name of the frame poses are expressed in.
+        tip_frame: name of the frame whose pose is planned (the tool).
+        lower, upper: position limits of the planned joints (n_joints,) [rad] or [m]
+            (``-inf``/``inf`` for continuous joints).
+        velocity_limit: URDF velocity limits of the planned joints (n_joints,) [rad/s] or
+            [m/s] (``inf`` where the URDF gives none).
+        source: what was loaded (a path or ``example-robot-data:NAME``).
+        urdf_path: the URDF file.
+        package_dirs: folders meshes are searched in (the URDF's folder first).
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        urdf_text: str,
+        *,
+        joint_names: Sequence[str],
+        base_frame: str,
+        tip_frame: str,
+        source: str,
+        urdf_path: Path,
+        package_dirs: Sequence[Path],
+        has_collision: bool,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.joint_names = tuple(joint_names)
+        self.n_joints = len(self.joint_names)
+        self.base_frame = base_frame
+        self.tip_frame = tip_frame
+        self.source = source
+        self.urdf_path = urdf_path
+        self.package_dirs = tuple(package_dirs)
+        self._urdf_text = urdf_text
+        self._has_collision = has_collision
+        self._base_id = model.getFrameId(base_frame)
+        self._tip_id = model.getFrameId(tip_frame)
+        self._base_fixed = model.frames[self._base_id].parentJoint == 0
+        joints = [model.joints[model.getJointId(name)] for name in self.joint_names]
+        kinds = [_joint_kind(j) for j in joints]
+        self._v_idx = np.array([j.idx_v for j in joints], dtype=int)
+        bounded = [k for k, kind in enumerate(kinds) if kind == "bounded"]
+        continuous = [k for k, kind in enumerate(kinds) if kind == "continuous"]
+        self._bounded = np.array(bounded, dtype=int)
+        self._bounded_q = np.array([joints[k].idx_q for k in bounded], dtype=int)
+        self._continuous = np.array(continuous, dtype=int)
+        self._continuous_q = np.array([joints[k].idx_q for k in continuous], dtype=int)
+        lower = np.full(self.n_joints, -np.inf)
+        upper = np.full(self.n_joints, np.inf)
+        lower[self._bounded] = model.lowerPositionLimit[self._bounded_q]
+        upper[self._bounded] = model.upperPositionLimit[self._bounded_q]
+        velocity = np.asarray(model.velocityLimit, dtype=float)[self._v_idx].copy()
+        for arr in (lower, upper, velocity):
+            arr.setflags(write=False)
+        self.lower: FloatArray = lower
+        self.upper: FloatArray = upper
+        self.velocity_limit: FloatArray = velocity
+        self._neutral = pin.neutral(model)
+        self._neutral.setflags(write=False)
+
+    def __repr__(self) -> str:
+        return (
+            f"Robot(source={self.source!r}, joints={list(self.joint_names)}, "
+            f"base_frame={self.base_frame!r}, tip_frame={self.tip_frame!r})"
+        )
+
+    @cached_property
+    def visual_model(self) -> Any:
+        """Visual geometry (``pin.GeometryModel``), built on first use (meshes load then)."""
+        return self._geometry(pin.GeometryType.VISUAL)
+
+    @cached_property
+    def collision_model(self) -> Any:
+        """Collision geometry (``pin.GeometryModel``), or None if the URDF has none."""
+        return self._geometry(pin.GeometryType.COLLISION) if self._has_collision else None
+
+    def _geometry(self, kind: Any) -> Any:
+        dirs = [str(d) for d in self.package_dirs]
+        with _captured_stderr() as log:
+            try:
+                return pin.buildGeomFromUrdfString(self.model, self._urdf_text, kind, None, dirs)
+            except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError
+                failure = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise RobotError(
+            f"{self.urdf_path}: Pinocchio cannot build the {kind.name.lower()} geometry: "
+            f"{failure} {' '.join(log).strip()}".strip()
+        )
+
+    def neutral_full(self) -> FloatArray:
+        """The model's neutral configuration (nq,), a fresh copy."""
+        return self._neutral.copy()
+
+    def full_configuration(self, q: ArrayLike) -> FloatArray:
+        """Full configuration (nq,) with the planned joints at ``q`` (n_joints,), others neutral."""
+        q = self._check_q(q)
+        full = self._neutral.copy()
+        full[self._bounded_q] = q[self._bounded]
+        angles = q[self._continuous]
+        full[self._continuous_q] = np.cos(angles)
+        full[self._continuous_q + 1] = np.sin(angles)
+        return full
+
+    def _check_q(self, q: ArrayLike) -> FloatArray:
+        arr = np.asarray(q, dtype=float)
+        if arr.shape != (self.n_joints,):
+            raise RobotError(
+                f"q must have shape ({self.n_joints},), one value per planned joint; "
+                f"got {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise RobotError("q holds NaN or inf; give finite joint positions")
+        return arr
+
+    def _relative(self) -> Any:
+        """Tip placement in the base frame from ``self.data`` (after forward kinematics)."""
+        pin.updateFramePlacement(self.model, self.data, self._tip_id)
+        o_m_tip = self.data.oMf[self._tip_id]
+        if self._base_fixed:
+            return self.model.frames[self._base_id].placement.actInv(o_m_tip)
+        pin.updateFramePlacement(self.model, self.data, self._base_id)
+        return self.data.oMf[self._base_id].actInv(o_m_tip)
+
+    def tip_pose(self, q: ArrayLike) -> FloatArray:
+        """Pose of the tip frame in the base frame, (4, 4), at planned joints ``q`` (n_joints,)."""
+        pin.forwardKinematics(self.model, self.data, self.full_configuration(q))
+        return self._relative().homogeneous
+
+    def tip_positions(self, q: ArrayLike) -> FloatArray:
+        """Tip positions in the base frame (N, 3) [m] of configurations ``q`` (N, n_joints)."""
+        qs = np.asarray(q, dtype=float)
+        if qs.ndim != 2 or qs.shape[1] != self.n_joints:
+            raise RobotError(f"q must have shape (N, {self.n_joints}), got {qs.shape}")
+        out = np.empty((qs.shape[0], 3))
+        for i, row in enumerate(qs):
+            pin.forwardKinematics(self.model, self.data, self.full_configuration(row))
+            out[i] = self._relative().translation
+        return out
+
+    def tip_pose_and_jacobian(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Tip pose in the base frame and the Jacobian of the tip's motion relative to the base.
+
+        Args:
+            q: planned joint positions (n_joints,).
+
+        Returns:
+            ``(pose, jacobian)``: pose (4, 4); jacobian (6, n_joints) maps joint velocities to
+            the tip's twist relative to the base frame, expressed in the tip frame
+            (Pinocchio's LOCAL convention: linear part first, then angular).
+        """
+        qf = self.full_configuration(q)
+        pin.computeJointJacobians(self.model, self.data, qf)  # forward kinematics included
+        b_m_t = self._relative()
+        jac = pin.getFrameJacobian(self.model, self.data, self._tip_id, pin.LOCAL)
+        if not self._base_fixed:  # the base moves too: subtract its motion, seen from the tip
+            jac_base = pin.getFrameJacobian(self.model, self.data, self._base_id, pin.LOCAL)
+            jac = jac - b_m_t.inverse().toActionMatrix() @ jac_base
+        return b_m_t.homogeneous, jac[:, self._v_idx]
+
+
+def _frame_names(model: Any) -> list[str]:
+    return [f.name for f in model.frames]
+
+
+def _default_tip(model: Any, last_joint: int) -> str:
+    """The last link frame (else any frame) that the last planned joint carries directly."""
+    frames = [f for f in model.frames if f.parentJoint == last_joint]
+    bodies = [f for f in frames if f.type == pin.FrameType.BODY]
+    return (bodies or frames)[-1].name
+
+
+def load_robot(
+    source: str | os.PathLike[str],
+    joint_names: Sequence[str] | None = None,
+    base_frame: str | None = None,
+    tip_frame: str | None = None,
+    *,
+    search_dirs: Sequence[str | os.PathLike[str]] = (),
+) -> Robot:
+    """Load a robot from a URDF file or from example-robot-data.
+
+    The model has a fixed base (no free-flyer joint is added, even for robots that
+    example-robot-data loads with one). Defaults:
+
+    - ``joint_names``: every 1-DoF joint (revolute, prismatic, continuous) in model order;
+    - ``base_frame``: the URDF's root link;
+    - ``tip_frame``: the last link (in model order) carried directly by the last planned
+      joint (the one deepest in the model), fixed links after it included; so ``tool0`` for
+      the QH165 and ``panda_hand_tcp`` for the Panda's arm joints.
+
+    Args:
+        source: a URDF path, or ``example-robot-data:NAME`` (e.g. ``ur5``, ``panda``).
+        joint_names: the joints to plan, in the order the planner uses.
+        base_frame: the frame tool poses are given in.
+        tip_frame: the tool frame.
+        search_dirs: folders to search ``package://`` and relative mesh names in, after the
+            URDF's own folder (and example-robot-data's share folder); meshes must lie in
+            one of them.
+
+    Returns:
+        The `Robot`.
+
+    Raises:
+        RobotError: missing or unsafe URDF, unknown example-robot-data name, a joint that is
+            not 1-DoF, a repeated joint, or a URDF Pinocchio cannot read.
+        JointNotFound: a joint name is not in the model (the error lists the joints).
+        FrameNotFound: a frame name is not in the model (the error lists the frames).
+    """
+    text_source = os.fspath(source)
+    extra_dirs: list[Path] = []
+    if text_source.startswith(ERD_PREFIX):
+        urdf_path, extra_dirs = _erd_urdf(text_source[len(ERD_PREFIX):].strip())
+    else:
+        urdf_path = Path(text_source).expanduser()
+    urdf_path = urdf_path.resolve()
+    raw, root, _, roots = _checked_urdf(urdf_path, [*extra_dirs, *search_dirs])
+    has_collision = root.find("link/collision") is not None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise RobotError(f"{urdf_path}: not UTF-8 text; save the URDF as UTF-8") from None
+    with _captured_stderr() as log:
+        try:
+            model = pin.buildModelFromXML(text)
+            failure = ""
+        except Exception as exc:  # Pinocchio raises plain ValueError/RuntimeError
+            failure = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    if failure:
+        raise RobotError(
+            f"{urdf_path}: Pinocchio cannot read this URDF: {failure} {' '.join(log).strip()}"
+        )
+    elif log and log[0].strip():
+        sys.stderr.write(log[0])  # warnings of a successful parse: pass them on
+
+    all_joints = list(model.names)[1:]  # [0] is 'universe'
+    if joint_names is None:
+        names = [n for n in all_joints if _joint_kind(model.joints[model.getJointId(n)])]
+        if not names:
+            raise RobotError(f"{urdf_path}: the robot has no 1-DoF joint to plan")
+    else:
+        if isinstance(joint_names, str):
+            raise RobotError("joint_names must be a list of names, not one string")
+        names = list(joint_names)
+        if not names:
+            raise RobotError("joint_names is empty; name at least one joint, or pass None")
+        fixed = {f.name for f in model.frames if f.type == pin.FrameType.FIXED_JOINT}
+        for name in names:
+            if not model.existJointName(name):
+                if name in fixed:
+                    raise RobotError(f"joint '{name}' is fixed; only moving joints can be planned")
+                raise JointNotFound(name, all_joints)
+            joint = model.joints[model.getJointId(name)]
+            if _joint_kind(joint) is None:
+                raise RobotError(
+                    f"joint '{name}' is a {joint.shortname()} with {joint.nv} DoF; only 1-DoF "
+                    "joints (revolute, prismatic, continuous) can be planned"
+                )
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise RobotError(f"joint_names repeats {', '.join(repeated)}; name each joint once")
+
+    frames = _frame_names(model)
+    if base_frame is None:
+        links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        base_frame = links[0] if links else "universe"  # Pinocchio adds the root link first
+    elif base_frame not in frames:
+        raise FrameNotFound(base_frame, frames)
+    if tip_frame is None:
+        tip_frame = _default_tip(model, max(model.getJointId(n) for n in names))
+    elif tip_frame not in frames:
+        raise FrameNotFound(tip_frame, frames)
+
+    lower = model.lowerPositionLimit
+    upper = model.upperPositionLimit
+    for name in names:
+        joint = model.joints[model.getJointId(name)]
+        if _joint_kind(joint) == "bounded" and not lower[joint.idx_q] <= upper[joint.idx_q]:
+            raise RobotError(
+                f"joint '{name}': lower limit {lower[joint.idx_q]} is above upper limit "
+                f"{upper[joint.idx_q]}; fix the URDF <limit>"
+            )
+    return Robot(
+        model,
+        text,
+        joint_names=names,
+        base_frame=base_frame,
+        tip_frame=tip_frame,
+        source=text_source,
+        urdf_path=urdf_path,
+        package_dirs=roots,
+        has_collision=has_collision,
+    )
