@@ -151,7 +151,6 @@ class _Solver:
     def _step(self, jac: FloatArray, err: FloatArray, q: FloatArray, lam: float) -> FloatArray:
         """Damped Gauss-Newton step, with joints at a bound and pushing outward frozen."""
         free = np.ones(q.shape[0], dtype=bool)
-        step = np.zeros_like(q)
         for _ in range(q.shape[0]):
             jf = jac[:, free]
             step = np.zeros_like(q)

@@ -204,6 +204,11 @@ def _captured_stderr() -> Iterator[list[str]]:
             out.append(tmp.read().decode("utf-8", "replace"))
 
 
+def _one_line(failure: str, log: Sequence[str]) -> str:
+    """Pinocchio's message and what urdfdom printed, on one line."""
+    return " ".join(" ".join([failure, *log]).split())
+
+
 def _erd_urdf(name: str) -> tuple[Path, list[Path]]:
     """URDF path and package folders of an example-robot-data robot, without loading it."""
     from example_robot_data.robots_loader import ROBOTS
@@ -341,7 +346,7 @@ class Robot:
                 failure = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise RobotError(
             f"{self.urdf_path}: Pinocchio cannot build the {kind.name.lower()} geometry: "
-            f"{failure} {' '.join(log).strip()}".strip()
+            f"{_one_line(failure, log)}"
         )
 
     def neutral_full(self) -> FloatArray:
@@ -426,6 +431,59 @@ def _default_tip(model: Any, last_joint: int) -> str:
     return (bodies or frames)[-1].name
 
 
+def _build_model(text: str, urdf_path: Path) -> Any:
+    """Pinocchio model of checked URDF text; RobotError (with urdfdom's words) on failure."""
+    with _captured_stderr() as log:
+        try:
+            model = pin.buildModelFromXML(text)
+            failure = ""
+        except Exception as exc:  # Pinocchio raises plain ValueError/RuntimeError
+            failure = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    if failure:
+        raise RobotError(f"{urdf_path}: Pinocchio cannot read this URDF: {_one_line(failure, log)}")
+    if log and log[0].strip():
+        sys.stderr.write(log[0])  # warnings of a successful parse: pass them on
+    return model
+
+
+def _planned_joints(model: Any, joint_names: Sequence[str] | None, urdf_path: Path) -> list[str]:
+    """Check the requested joints (default: every 1-DoF joint, in model order)."""
+    all_joints = list(model.names)[1:]  # [0] is 'universe'
+    if joint_names is None:
+        names = [n for n in all_joints if _joint_kind(model.joints[model.getJointId(n)])]
+        if not names:
+            raise RobotError(f"{urdf_path}: the robot has no 1-DoF joint to plan")
+    else:
+        if isinstance(joint_names, str):
+            raise RobotError("joint_names must be a list of names, not one string")
+        names = list(joint_names)
+        if not names:
+            raise RobotError("joint_names is empty; name at least one joint, or pass None")
+        fixed = {f.name for f in model.frames if f.type == pin.FrameType.FIXED_JOINT}
+        for name in names:
+            if not model.existJointName(name):
+                if name in fixed:
+                    raise RobotError(f"joint '{name}' is fixed; only moving joints can be planned")
+                raise JointNotFound(name, all_joints)
+            joint = model.joints[model.getJointId(name)]
+            if _joint_kind(joint) is None:
+                raise RobotError(
+                    f"joint '{name}' is a {joint.shortname()} with {joint.nv} DoF; only 1-DoF "
+                    "joints (revolute, prismatic, continuous) can be planned"
+                )
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise RobotError(f"joint_names repeats {', '.join(repeated)}; name each joint once")
+    for name in names:
+        joint = model.joints[model.getJointId(name)]
+        lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+        if _joint_kind(joint) == "bounded" and not lo <= hi:
+            raise RobotError(
+                f"joint '{name}': lower limit {lo} is above upper limit {hi}; fix the URDF <limit>"
+            )
+    return names
+
+
 def load_robot(
     source: str | os.PathLike[str],
     joint_names: Sequence[str] | None = None,
@@ -476,46 +534,8 @@ def load_robot(
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise RobotError(f"{urdf_path}: not UTF-8 text; save the URDF as UTF-8") from None
-    with _captured_stderr() as log:
-        try:
-            model = pin.buildModelFromXML(text)
-            failure = ""
-        except Exception as exc:  # Pinocchio raises plain ValueError/RuntimeError
-            failure = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    if failure:
-        raise RobotError(
-            f"{urdf_path}: Pinocchio cannot read this URDF: {failure} {' '.join(log).strip()}"
-        )
-    elif log and log[0].strip():
-        sys.stderr.write(log[0])  # warnings of a successful parse: pass them on
-
-    all_joints = list(model.names)[1:]  # [0] is 'universe'
-    if joint_names is None:
-        names = [n for n in all_joints if _joint_kind(model.joints[model.getJointId(n)])]
-        if not names:
-            raise RobotError(f"{urdf_path}: the robot has no 1-DoF joint to plan")
-    else:
-        if isinstance(joint_names, str):
-            raise RobotError("joint_names must be a list of names, not one string")
-        names = list(joint_names)
-        if not names:
-            raise RobotError("joint_names is empty; name at least one joint, or pass None")
-        fixed = {f.name for f in model.frames if f.type == pin.FrameType.FIXED_JOINT}
-        for name in names:
-            if not model.existJointName(name):
-                if name in fixed:
-                    raise RobotError(f"joint '{name}' is fixed; only moving joints can be planned")
-                raise JointNotFound(name, all_joints)
-            joint = model.joints[model.getJointId(name)]
-            if _joint_kind(joint) is None:
-                raise RobotError(
-                    f"joint '{name}' is a {joint.shortname()} with {joint.nv} DoF; only 1-DoF "
-                    "joints (revolute, prismatic, continuous) can be planned"
-                )
-        repeated = sorted({n for n in names if names.count(n) > 1})
-        if repeated:
-            raise RobotError(f"joint_names repeats {', '.join(repeated)}; name each joint once")
-
+    model = _build_model(text, urdf_path)
+    names = _planned_joints(model, joint_names, urdf_path)
     frames = _frame_names(model)
     if base_frame is None:
         links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
@@ -526,16 +546,6 @@ def load_robot(
         tip_frame = _default_tip(model, max(model.getJointId(n) for n in names))
     elif tip_frame not in frames:
         raise FrameNotFound(tip_frame, frames)
-
-    lower = model.lowerPositionLimit
-    upper = model.upperPositionLimit
-    for name in names:
-        joint = model.joints[model.getJointId(name)]
-        if _joint_kind(joint) == "bounded" and not lower[joint.idx_q] <= upper[joint.idx_q]:
-            raise RobotError(
-                f"joint '{name}': lower limit {lower[joint.idx_q]} is above upper limit "
-                f"{upper[joint.idx_q]}; fix the URDF <limit>"
-            )
     return Robot(
         model,
         text,

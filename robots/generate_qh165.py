@@ -86,8 +86,8 @@ class Part:
     name: str
     shape: str  # "box" | "cylinder"
     dims: tuple[float, ...]
-    xyz: tuple[float, float, float]
-    rpy: tuple[float, float, float]
+    xyz: tuple[float, ...]
+    rpy: tuple[float, ...]
     material: yourdfpy.Material
 
 
@@ -105,7 +105,7 @@ def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
     )
 
 
-def _pose(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
+def _pose(xyz: Sequence[float] | np.ndarray, rpy: Sequence[float]) -> np.ndarray:
     pose = np.eye(4)
     pose[:3, :3] = _rpy_matrix(rpy)
     pose[:3, 3] = xyz
@@ -134,7 +134,7 @@ def _inertial(parts: Sequence[Part]) -> yourdfpy.Inertial:
         centres.append(np.array(part.xyz))
         inertias.append(DENSITY * rot @ unit_inertia @ rot.T)
     mass = float(sum(masses))
-    com = sum(m * c for m, c in zip(masses, centres, strict=True)) / mass
+    com = np.sum([m * c for m, c in zip(masses, centres, strict=True)], axis=0) / mass
     inertia = np.zeros((3, 3))
     for m, c, i_c in zip(masses, centres, inertias, strict=True):
         r = c - com  # parallel-axis theorem
@@ -169,12 +169,12 @@ def _link(name: str, parts: Sequence[Part]) -> yourdfpy.Link:
 
 def _box(name: str, size: tuple[float, ...], xyz: tuple[float, ...], colour: yourdfpy.Material,
          rpy: tuple[float, ...] = (0.0, 0.0, 0.0)) -> Part:
-    return Part(name, "box", size, xyz, rpy, colour)  # type: ignore[arg-type]
+    return Part(name, "box", size, xyz, rpy, colour)
 
 
 def _cyl(name: str, radius: float, length: float, xyz: tuple[float, ...],
          colour: yourdfpy.Material, rpy: tuple[float, ...] = (0.0, 0.0, 0.0)) -> Part:
-    return Part(name, "cylinder", (radius, length), xyz, rpy, colour)  # type: ignore[arg-type]
+    return Part(name, "cylinder", (radius, length), xyz, rpy, colour)
 
 
 def _link_parts(a: np.ndarray, d: np.ndarray) -> list[list[Part]]:

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from hstraj.case import Case, bundled_case_path, case_from_dict, load_case
+from hstraj.case import Case, bundled_case_path, case_from_dict, load_case, tomllib
 from hstraj.errors import CaseError
 
 from .conftest import SHARED_CASE

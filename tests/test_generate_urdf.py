@@ -6,7 +6,6 @@ import importlib.util
 import math
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 from types import ModuleType
 
@@ -16,6 +15,11 @@ import pinocchio as pin
 import pytest
 
 from hstraj.dh import dh_forward
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "robots" / "qh165.urdf"
@@ -118,11 +122,9 @@ def test_joints_limits_and_links_follow_the_case(case: dict) -> None:
     ]
     for i in range(6):
         limit = joints[f"joint_{i + 1}"].find("limit")
-        assert float(limit.get("lower")) == pytest.approx(math.radians(limits["lower"][i]), abs=1e-11)
-        assert float(limit.get("upper")) == pytest.approx(math.radians(limits["upper"][i]), abs=1e-11)
-        assert float(limit.get("velocity")) == pytest.approx(
-            math.radians(limits["max_velocity"][i]), abs=1e-11
-        )
+        for attribute, key in (("lower",) * 2, ("upper",) * 2, ("velocity", "max_velocity")):
+            expected = math.radians(limits[key][i])
+            assert float(limit.get(attribute)) == pytest.approx(expected, abs=1e-11)
         assert float(limit.get("effort")) > 0
     tool = joints["joint_6-tool0"]
     assert tool.get("type") == "fixed" and tool.find("child").get("link") == "tool0"

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +15,11 @@ import pytest
 from hstraj.dh import dh_forward
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
 from hstraj.robot import Robot, load_robot, resolve_resource, validate_urdf
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 QH165 = ROOT / "robots" / "qh165.urdf"
