@@ -360,6 +360,9 @@ def build_html(
     else:
         via_world_arr = to_world(via_xyz)
 
+    every = np.vstack([np.array(extent), path_world, via_world_arr, o_m_base.translation[None]])
+    diagonal = float(np.linalg.norm(np.ptp(every, axis=0)))
+    radius = min(0.1, max(0.005, 0.0085 * diagonal))  # 3.5 cm for a 4 m scene
     vis["hstraj/tool_path"].set_object(
         mg.Line(
             mg.PointsGeometry(path_world.T.astype(np.float32)),
@@ -368,11 +371,10 @@ def build_html(
     )
     for k, point in enumerate(via_world_arr):
         node = vis[f"hstraj/via_points/via_{k}"]
-        node.set_object(mg.Sphere(0.035), mg.MeshLambertMaterial(color=VIA_COLOR))
+        node.set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=VIA_COLOR))
         node.set_transform(_translation(point))
     vis.set_animation(anim, play=True, repetitions=math.inf if loop else 1)
 
-    every = np.vstack([np.array(extent), path_world, via_world_arr, o_m_base.translation[None]])
     position, target = _camera(every)
     # meshcat's own floor grid is 20 m wide: replace it by one around the scene
     vis["/Grid"].set_property("visible", False)
@@ -398,16 +400,19 @@ def build_html(
 
 
 def _floor_grid(points: FloatArray, cell: float = 0.5) -> Any:
-    """Floor lines (z = 0) every ``cell`` metres, one metre beyond the scene's footprint."""
-    import meshcat.geometry as mg
+    """Floor lines every ``cell`` metres, one metre beyond the scene's footprint.
 
+    The floor is the plane z = 0 of the world, or lower if part of the scene is below it.
+    """
+    mg = _meshcat().geometry
+    z = min(0.0, float(points[:, 2].min()))
     lo = np.floor((points[:, :2].min(axis=0) - 1.0) / cell) * cell
     hi = np.ceil((points[:, :2].max(axis=0) + 1.0) / cell) * cell
     segments = []
     for x in np.arange(lo[0], hi[0] + cell / 2, cell):
-        segments += [[x, lo[1], 0.0], [x, hi[1], 0.0]]
+        segments += [[x, lo[1], z], [x, hi[1], z]]
     for y in np.arange(lo[1], hi[1] + cell / 2, cell):
-        segments += [[lo[0], y, 0.0], [hi[0], y, 0.0]]
+        segments += [[lo[0], y, z], [hi[0], y, z]]
     return mg.LineSegments(
         mg.PointsGeometry(np.array(segments, dtype=np.float32).T),
         mg.LineBasicMaterial(color=FLOOR_COLOR),

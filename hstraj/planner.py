@@ -15,8 +15,8 @@ from hstraj.case import Case, load_case
 from hstraj.errors import CaseError, PlanningError
 from hstraj.harmony import HarmonyOptions, History, harmony_search
 from hstraj.limits import Boundary, Limits
-from hstraj.problem import LIMIT_MODES, RATIO_TOL, TimingProblem
-from hstraj.spline import interpolate
+from hstraj.problem import LIMIT_MODES, RATIO_TOL, SCALE_MARGIN, TimingProblem
+from hstraj.spline import interpolate, time_scale
 from hstraj.sqp import sqp
 from hstraj.trajectory import Trajectory
 
@@ -26,6 +26,9 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 
 METHODS = ("nhs", "ihs", "hs", "sqp")
+#: What `plan` and the command line use when no method / limit mode is named.
+DEFAULT_METHOD = "nhs"
+DEFAULT_LIMIT_MODE = "scaled"
 SPLINES = {"cubic": 3, "quintic": 5}
 #: The paper's SQP start (section 5): every interval 2.0 s.
 PAPER_SQP_START = 2.0
@@ -144,9 +147,9 @@ def plan(
     case: Case | str | Path,
     *,
     spline: str = "quintic",
-    method: str = "nhs",
+    method: str = DEFAULT_METHOD,
     seed: int | None = None,
-    limit_mode: str = "scaled",
+    limit_mode: str = DEFAULT_LIMIT_MODE,
     max_evals: int = DEFAULT_MAX_EVALS,
     stop_below: float | None = None,
     options: HarmonyOptions | None = None,
@@ -306,9 +309,9 @@ def plan_joints(
     *,
     spline: str = "quintic",
     boundary: Boundary | None = None,
-    method: str = "nhs",
+    method: str = DEFAULT_METHOD,
     seed: int | None = None,
-    limit_mode: str = "scaled",
+    limit_mode: str = DEFAULT_LIMIT_MODE,
     max_evals: int = DEFAULT_MAX_EVALS,
     stop_below: float | None = None,
     options: HarmonyOptions | None = None,
@@ -430,6 +433,17 @@ def _finish(
     # The final, exact check is made on a spline built afresh, not on the optimizer's numbers.
     traj_spline = interpolate(q_via, dt, degree, boundary)
     peaks = traj_spline.peaks()
+    stretched = ""
+    if boundary is None:
+        # Rest to rest: a timing that breaks a velocity, acceleration or jerk limit (SQP out
+        # of budget, a penalty run that found nothing feasible) is stretched onto its limits
+        # rather than handed back; the path, hence the position range, does not change.
+        s = float(time_scale(peaks, limits))
+        if s > 1.0:
+            dt = dt * (s * (1.0 + SCALE_MARGIN))
+            traj_spline = interpolate(q_via, dt, degree, boundary)
+            peaks = traj_spline.peaks()
+            stretched = f"; the optimizer's timing broke a limit, stretched {s:.6g} times"
     ratios = {
         "velocity": peaks.velocity / limits.velocity,
         "acceleration": peaks.acceleration / limits.acceleration,
@@ -442,7 +456,7 @@ def _finish(
         and (limits.position_lower is None or np.all(pos[:, 0] >= limits.position_lower))
         and (limits.position_upper is None or np.all(pos[:, 1] <= limits.position_upper))
     )
-    message = str(getattr(opt, "message", ""))
+    message = str(getattr(opt, "message", "")) + stretched
     if not feasible:
         message = f"{message}; the best timing found breaks a limit (see peak_ratio)".lstrip("; ")
     return PlanResult(

@@ -107,6 +107,7 @@ class TimingProblem:
         self.evaluator = PeakEvaluator(self.q_via, degree, boundary)
         self.n_vars = self.q_via.shape[0] - 1
         self.lower = np.maximum(eq14_lower_bounds(self.q_via, limits.velocity), min_interval)
+        self.evaluations = 0  # before the default upper bounds, which evaluate candidates
         self.upper = (
             self.default_upper_bounds() if upper is None else np.asarray(upper, dtype=float)
         )
@@ -120,7 +121,6 @@ class TimingProblem:
                 f"upper bounds must exceed the Eq. (14) lower bounds; not so for intervals {bad} "
                 f"(lower {self.lower[bad]} s); raise them"
             )
-        self.evaluations = 0
 
     # -- bounds ----------------------------------------------------------------------------
     def default_upper_bounds(self) -> FloatArray:

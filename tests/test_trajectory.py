@@ -19,6 +19,7 @@ from scipy.interpolate import BSpline, PPoly
 from hstraj.case import load_case
 from hstraj.errors import OutputError, SplineError
 from hstraj.limits import Boundary
+from hstraj.spline import interpolate
 from hstraj.trajectory import Samples, Trajectory, read_csv, read_json, sample_times
 
 from .conftest import BUNDLED_CASE
@@ -28,30 +29,6 @@ NAMES = ("joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6")
 
 def _reference() -> dict:
     return load_case(BUNDLED_CASE).reference
-
-
-class _StandInSpline:  # TEMPORARY stand-in until hstraj/spline.py lands
-    def __init__(self, q_via, dt, degree):
-        from scipy.interpolate import make_interp_spline
-
-        self.degree = degree
-        self.via_times = np.concatenate([[0.0], np.cumsum(dt)])
-        self.duration = float(self.via_times[-1])
-        z = np.zeros(q_via.shape[1])
-        bc = [(1, z)] if degree == 3 else [(1, z), (2, z)]
-        self._bs = make_interp_spline(self.via_times, q_via, k=degree, bc_type=(bc, bc))
-        self.knots, self.control_points = self._bs.t, self._bs.c
-
-    def __call__(self, t, order=0):
-        return self._bs(np.atleast_1d(t), nu=order)
-
-
-def interpolate(q_via, dt, degree, boundary):
-    try:
-        from hstraj.spline import interpolate as real
-    except ImportError:
-        return _StandInSpline(q_via, dt, degree)
-    return real(q_via, dt, degree=degree, boundary=boundary)
 
 
 def make_spline(degree: int):

@@ -1,0 +1,1089 @@
+"""Clamped B-spline joint trajectories through via points, and their exact peaks (Eq. 4-10).
+
+Two routes build the same spline:
+
+- :func:`interpolate` follows the paper: the knots are the via-point times with the end knots
+  repeated ``p + 1`` times (Eq. 6), the control points solve the interpolation conditions
+  (Eq. 8) and the boundary conditions (Eq. 9) as one banded system, and the derivative curves
+  come from the control-point recursion (Eq. 10). It returns a :class:`JointSpline`.
+- :class:`PeakEvaluator` is the optimizers' inner loop. It solves for the unknown velocities
+  (cubic) or velocities and accelerations (quintic) at the interior knots instead: the
+  clamped spline of degree ``p`` with simple interior knots is the unique piecewise polynomial
+  that is ``C^(p-1)``, passes through the via points and meets the boundary conditions, and in
+  Hermite form the remaining conditions are ``C^2`` (cubic) or ``C^3, C^4`` (quintic)
+  continuity at the interior knots. That system is symmetric positive definite (it is the
+  stationarity condition of ``integral (q^((p+1)/2))^2 dt``), tridiagonal or of bandwidth 3,
+  and the same for every joint, so one LAPACK call solves every joint of every candidate of
+  a batch at once (the batch is stacked block-diagonally into one banded system).
+
+Peaks are exact, not sampled: on each segment the derivative of interest is a polynomial, so
+its extremes lie at the segment ends or at real roots of the next derivative. Roots of
+polynomials of degree <= 2 are closed form; roots of the cubic acceleration and quartic
+velocity of a quintic are found by Newton's method on sub-intervals where the function is
+monotone and of one convexity (split at the roots of its first and second derivative, which
+are known from the step before), started from the Fourier end point, so that each iteration
+stays inside its bracket and converges monotonically.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.linalg.lapack as lapack
+from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import BSpline
+
+from hstraj.errors import SplineError
+from hstraj.limits import Boundary, Limits
+
+FloatArray = NDArray[np.float64]
+
+DEGREES = (3, 5)
+PEAK_KEYS = ("position_min", "position_max", "velocity", "acceleration", "jerk")
+
+# The reciprocal of the smallest Cholesky pivot of the Jacobi-scaled quintic system: a lower
+# bound on its 2-norm condition number that tracked the true one within a factor ~1e2 on
+# thousands of random and adversarial interval sequences. Above this the knot velocities and
+# accelerations could carry relative errors above ~1e-8: refuse instead of returning them.
+_PIVOT_LIMIT = 1e6
+# Relative error allowed between an interval and its representation as a knot difference.
+_KNOT_RTOL = 1e-9
+# Relative residual allowed for the interpolation and boundary conditions of interpolate().
+_RESIDUAL_RTOL = 1e-9
+# Rounding of a Horner evaluation on [0, 1], relative to the sum of |coefficients|.
+_EVAL_NOISE = 16.0 * np.finfo(float).eps
+_NEWTON_MAX_ITER = 80
+
+
+# --------------------------------------------------------------------------------------------
+# Peaks, ratios and time scaling
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Peaks:
+    """Exact extremes of one joint trajectory over ``[0, T]``.
+
+    Attributes:
+        position_min: minimum position of every joint (n_joints,) [rad].
+        position_max: maximum position of every joint (n_joints,) [rad].
+        velocity: maximum |velocity| (n_joints,) [rad/s].
+        acceleration: maximum |acceleration| (n_joints,) [rad/s^2].
+        jerk: maximum |jerk| (n_joints,) [rad/s^3].
+        rest_to_rest: True when the spline starts and ends at rest (zero boundary velocity,
+            and acceleration for quintic), the condition under which :func:`time_scale`
+            is exact.
+    """
+
+    position_min: FloatArray
+    position_max: FloatArray
+    velocity: FloatArray
+    acceleration: FloatArray
+    jerk: FloatArray
+    rest_to_rest: bool = True
+
+    def __post_init__(self) -> None:
+        shape = np.shape(self.velocity)
+        for name in PEAK_KEYS:
+            arr = np.array(getattr(self, name), dtype=float)
+            if arr.ndim != 1 or arr.shape != shape:
+                raise SplineError(
+                    f"Peaks.{name} must have shape (n_joints,) like velocity {shape}, "
+                    f"got {arr.shape}"
+                )
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return int(self.velocity.shape[0])
+
+    def ratios(self, limits: Limits) -> dict[str, FloatArray]:
+        """Peak over limit for velocity, acceleration and jerk, each (n_joints,) [-]."""
+        return peak_ratios(self, limits)
+
+    def max_ratio(self, limits: Limits) -> float:
+        """Largest peak-over-limit ratio over joints and derivatives [-]; <= 1 is feasible."""
+        return float(max(np.max(r) for r in self.ratios(limits).values()))
+
+    def position_excess(self, limits: Limits) -> FloatArray:
+        """How far the position range leaves the joint range, >= 0 (n_joints,) [rad]."""
+        return position_excess(self, limits)
+
+
+class PeakBatch(dict[str, FloatArray]):
+    """Peaks of a batch of candidates: a dict of (B, n_joints) arrays keyed like :class:`Peaks`.
+
+    A plain dict with one extra attribute, ``rest_to_rest``, so that :func:`time_scale` can
+    refuse peaks of splines whose boundary conditions do not scale.
+    """
+
+    def __init__(self, arrays: Mapping[str, FloatArray], *, rest_to_rest: bool) -> None:
+        super().__init__(arrays)
+        self.rest_to_rest = bool(rest_to_rest)
+
+
+PeaksLike = Peaks | Mapping[str, ArrayLike]
+
+
+def _peak_array(peaks: PeaksLike, key: str) -> FloatArray:
+    try:
+        value = getattr(peaks, key) if isinstance(peaks, Peaks) else peaks[key]
+    except (KeyError, TypeError) as exc:
+        raise SplineError(
+            f"peaks must be a Peaks or a mapping with keys {PEAK_KEYS}; '{key}' is missing"
+        ) from exc
+    return np.asarray(value, dtype=float)
+
+
+def _limit_check(arr: FloatArray, limits: Limits, key: str) -> None:
+    if arr.ndim not in (1, 2) or arr.shape[-1] != limits.n_joints:
+        raise SplineError(
+            f"peaks '{key}' has shape {arr.shape}; the limits are for {limits.n_joints} joints, "
+            "so it must be (n_joints,) or (B, n_joints)"
+        )
+
+
+def peak_ratios(peaks: PeaksLike, limits: Limits) -> dict[str, FloatArray]:
+    """Peak over limit, per joint, for velocity, acceleration and jerk.
+
+    Args:
+        peaks: a :class:`Peaks` ((n_joints,) arrays) or a batch dict ((B, n_joints) arrays).
+        limits: the joint limits.
+
+    Returns:
+        dict with keys ``velocity``, ``acceleration``, ``jerk``, each shaped like the peaks [-].
+    """
+    out = {}
+    for key in ("velocity", "acceleration", "jerk"):
+        arr = _peak_array(peaks, key)
+        _limit_check(arr, limits, key)
+        out[key] = arr / getattr(limits, key)
+    return out
+
+
+def position_excess(peaks: PeaksLike, limits: Limits) -> FloatArray:
+    """How far the exact position range leaves the joint range [rad].
+
+    ``max(lower - position_min, position_max - upper, 0)`` per joint; zero where the range
+    fits or the limit is None. Time scaling does not change it (the path is the same).
+
+    Args:
+        peaks: a :class:`Peaks` or a batch dict.
+        limits: the joint limits (``position_lower`` / ``position_upper`` may be None).
+
+    Returns:
+        (n_joints,) or (B, n_joints) [rad], >= 0.
+    """
+    pmin = _peak_array(peaks, "position_min")
+    pmax = _peak_array(peaks, "position_max")
+    _limit_check(pmin, limits, "position_min")
+    excess = np.zeros(np.broadcast_shapes(pmin.shape, pmax.shape))
+    if limits.position_lower is not None:
+        excess = np.maximum(excess, limits.position_lower - pmin)
+    if limits.position_upper is not None:
+        excess = np.maximum(excess, pmax - limits.position_upper)
+    return excess
+
+
+def time_scale(
+    peaks: PeaksLike, limits: Limits, *, rest_to_rest: bool | None = None
+) -> float | FloatArray:
+    """Factor ``s*`` that makes a rest-to-rest trajectory exactly feasible, limits touching.
+
+    Stretching every interval by ``s`` turns ``q(t)`` into ``q(t / s)`` when the boundary
+    velocities and accelerations are zero, so velocity divides by ``s``, acceleration by
+    ``s^2`` and jerk by ``s^3``; hence
+    ``s* = max(max_j v_j/V_j, sqrt(max_j a_j/A_j), cbrt(max_j j_j/J_j))``, and the spline
+    through the same via points with intervals ``s* dt`` has a largest ratio of exactly 1.
+    ``s* < 1`` means the candidate can be made faster. Position limits do not scale; check
+    them with :func:`position_excess`. A motionless trajectory gives 0.
+
+    Args:
+        peaks: a :class:`Peaks` (gives a float) or a batch dict of (B, n_joints) arrays
+            (gives (B,)). A :class:`PeakBatch` or :class:`Peaks` carries ``rest_to_rest``;
+            a plain dict needs the ``rest_to_rest`` argument.
+        limits: the joint limits.
+        rest_to_rest: overrides or supplies whether the peaks come from a rest-to-rest spline.
+
+    Returns:
+        ``s*`` [-], a float or a (B,) array.
+
+    Raises:
+        SplineError: the boundary conditions are not rest to rest (the scaling law does not
+            hold: use the plain ratio check instead), or rest-to-rest is unknown.
+    """
+    known = getattr(peaks, "rest_to_rest", None)
+    rest = known if rest_to_rest is None else (rest_to_rest and known is not False)
+    if rest is None:
+        raise SplineError(
+            "time_scale cannot tell whether these peaks come from a rest-to-rest spline; "
+            "pass the PeakBatch / Peaks returned by hstraj, or rest_to_rest=True"
+        )
+    if not rest:
+        raise SplineError(
+            "time_scale needs zero boundary velocity and acceleration: with other boundary "
+            "conditions stretching the intervals does not scale the derivatives; check the "
+            "peak ratios directly instead"
+        )
+    ratios = peak_ratios(peaks, limits)
+    s = np.max(ratios["velocity"], axis=-1)
+    s = np.maximum(s, np.sqrt(np.max(ratios["acceleration"], axis=-1)))
+    s = np.maximum(s, np.cbrt(np.max(ratios["jerk"], axis=-1)))
+    return float(s) if np.ndim(s) == 0 else s
+
+
+# --------------------------------------------------------------------------------------------
+# Input checks
+# --------------------------------------------------------------------------------------------
+
+
+def _check_degree(degree: int) -> int:
+    if isinstance(degree, bool) or not isinstance(degree, int | np.integer) or degree not in DEGREES:
+        raise SplineError(f"degree must be 3 (cubic) or 5 (quintic), got {degree!r}")
+    return int(degree)
+
+
+def _check_q_via(q_via: ArrayLike) -> FloatArray:
+    try:
+        q = np.array(q_via, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise SplineError(f"q_via must be a numeric array (n_via, n_joints): {exc}") from exc
+    if q.ndim == 1:
+        raise SplineError(
+            f"q_via must have shape (n_via, n_joints), got {q.shape}; for one joint pass "
+            "q_via[:, None]"
+        )
+    if q.ndim != 2 or q.shape[0] < 2 or q.shape[1] < 1:
+        raise SplineError(
+            f"q_via must have shape (n_via, n_joints) with n_via >= 2 and n_joints >= 1, "
+            f"got {q.shape}"
+        )
+    if not np.all(np.isfinite(q)):
+        bad = sorted({int(i) for i in np.argwhere(~np.isfinite(q))[:, 0]})
+        raise SplineError(f"q_via must be finite; via points {bad} hold NaN or inf")
+    return q
+
+
+def _bad_rows_message(mask: FloatArray, batched: bool) -> str:
+    rows = [int(i) for i in np.flatnonzero(mask)]
+    if not batched:
+        return ""
+    shown = rows[:10]
+    more = f" and {len(rows) - 10} more" if len(rows) > 10 else ""
+    return f" (batch rows {shown}{more})"
+
+
+def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
+    """Return dt as (B, m) float; raise on bad shape, non-finite or non-positive values."""
+    try:
+        arr = np.asarray(dt, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise SplineError(f"dt must be a numeric array of interval durations: {exc}") from exc
+    want = f"(B, {m})" if batched else f"({m},)"
+    if arr.ndim != (2 if batched else 1) or arr.shape[-1] != m or arr.size == 0:
+        raise SplineError(
+            f"dt must have shape {want} (one duration per interval between {m + 1} via "
+            f"points), got {arr.shape}"
+        )
+    arr = arr.reshape(-1, m)
+    ok = (arr > 0.0) & (arr < np.inf)  # False for NaN too
+    if not ok.all():
+        bad_rows = ~ok.all(axis=1)
+        raise SplineError(
+            "dt must hold finite durations > 0 [s]" + _bad_rows_message(bad_rows, batched)
+        )
+    # Eq. (6): the knots are the cumulative times; an interval far below the total time is
+    # lost in their rounding, and the spline would no longer have the requested intervals.
+    times = np.cumsum(arr, axis=1)
+    rebuilt = np.diff(times, axis=1, prepend=0.0)
+    lost = np.abs(rebuilt - arr) > _KNOT_RTOL * arr
+    if lost.any():
+        bad_rows = lost.any(axis=1)
+        raise SplineError(
+            "ill-conditioned intervals: an interval is too short next to the total time to "
+            "survive as a knot difference (relative rounding above "
+            f"{_KNOT_RTOL:g}); make the intervals less disparate"
+            + _bad_rows_message(bad_rows, batched)
+        )
+    return arr
+
+
+def _boundary_arrays(
+    boundary: Boundary | None, n_joints: int, degree: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, bool]:
+    if boundary is None:
+        boundary = Boundary.rest(n_joints)
+    if not isinstance(boundary, Boundary):
+        raise SplineError(f"boundary must be a hstraj.Boundary or None, got {type(boundary)}")
+    if boundary.n_joints != n_joints:
+        raise SplineError(
+            f"boundary is for {boundary.n_joints} joints but q_via has {n_joints} joints"
+        )
+    v0, v1 = boundary.start_velocity, boundary.end_velocity
+    if degree == 5:
+        a0, a1 = boundary.start_acceleration, boundary.end_acceleration
+        rest = boundary.is_rest
+    else:  # Eq. (9): the cubic uses the boundary velocities only
+        a0 = a1 = np.zeros(n_joints)
+        rest = not (np.any(v0) or np.any(v1))
+    return v0, v1, a0, a1, rest
+
+
+# --------------------------------------------------------------------------------------------
+# Hermite-form solve (fast path), batched over candidates and joints
+# --------------------------------------------------------------------------------------------
+
+
+def _clip01(x: FloatArray) -> FloatArray:
+    """Clip to [0, 1]; NaN goes to 1 and -inf to 0 (roots that do not exist)."""
+    return np.fmax(np.fmin(x, 1.0), 0.0)
+
+
+class _Hermite:
+    """Knot derivatives of the interpolating spline for a batch of interval vectors.
+
+    Layout is joint-major: every per-segment array is (n_joints, B, m), so one LAPACK call
+    with the joints as right-hand sides solves all candidates.
+    """
+
+    def __init__(
+        self,
+        q: FloatArray,
+        degree: int,
+        v0: FloatArray,
+        v1: FloatArray,
+        a0: FloatArray,
+        a1: FloatArray,
+    ) -> None:
+        self.degree = degree
+        self.m = q.shape[0] - 1
+        self.n = q.shape[1]
+        qt = np.ascontiguousarray(q.T)  # (n, m + 1)
+        self.q_left = qt[:, None, :-1]  # (n, 1, m)
+        self.delta = (qt[:, 1:] - qt[:, :-1])[:, None, :]  # (n, 1, m)
+        self.v0 = v0[:, None, None]
+        self.v1 = v1[:, None, None]
+        self.a0 = a0[:, None, None]
+        self.a1 = a1[:, None, None]
+
+    # -- cubic: tridiagonal system in the interior knot velocities -----------------------
+
+    def _cubic_velocities(self, g: FloatArray, batched: bool) -> FloatArray:
+        """Knot velocities (n, B, m + 1) [rad/s] of the cubic spline (C2 at the knots)."""
+        bsz, m = g.shape
+        v = np.empty((self.n, bsz, m + 1))
+        v[:, :, :1] = self.v0
+        v[:, :, m:] = self.v1
+        if m == 1:
+            return v
+        # Row k (1..m-1), from a continuous acceleration at knot k:
+        # g[k-1] v[k-1] + 2 (g[k-1] + g[k]) v[k] + g[k] v[k+1] = 3 (g[k-1]^2 D[k-1] + g[k]^2 D[k])
+        g2d = g * g * self.delta  # (n, B, m)
+        rhs = 3.0 * (g2d[:, :, :-1] + g2d[:, :, 1:])  # (n, B, m-1)
+        rhs[:, :, 0] -= g[:, 0] * self.v0[:, :, 0]
+        rhs[:, :, -1] -= g[:, -1] * self.v1[:, :, 0]
+        diag = 2.0 * (g[:, :-1] + g[:, 1:])  # (B, m-1)
+        off = g[:, 1:].copy()  # coupling of knot k and k+1 is g[k]; none across candidates
+        off[:, -1] = 0.0
+        diag = diag.ravel()
+        # Strictly diagonally dominant (factor 2): LDL^T without pivoting is stable and the
+        # Jacobi-scaled matrix has condition number <= 3 whatever the intervals.
+        b = rhs.reshape(self.n, -1).T
+        if diag.size == 1:  # one unknown (f2py refuses the empty off-diagonal)
+            x, info = b / diag[0], 0
+        else:
+            _, _, x, info = lapack.dptsv(
+                diag, off.ravel()[:-1], b, overwrite_d=1, overwrite_e=1, overwrite_b=1
+            )
+        if info != 0:
+            raise SplineError(f"cubic spline system could not be solved (LAPACK info {info})")
+        v[:, :, 1:m] = x.T.reshape(self.n, bsz, m - 1)
+        return v
+
+    # -- quintic: bandwidth-3 SPD system in the interior knot velocities and accelerations
+
+    def _quintic_derivatives(
+        self, g: FloatArray, batched: bool
+    ) -> tuple[FloatArray, FloatArray]:
+        """Knot velocities and accelerations (n, B, m + 1) of the quintic spline (C4)."""
+        bsz, m = g.shape
+        n = self.n
+        v = np.empty((n, bsz, m + 1))
+        a = np.empty((n, bsz, m + 1))
+        v[:, :, :1] = self.v0
+        v[:, :, m:] = self.v1
+        a[:, :, :1] = self.a0
+        a[:, :, m:] = self.a1
+        if m == 1:
+            return v, a
+        g2 = g * g
+        g3 = g2 * g
+        gl, gr = g[:, :-1], g[:, 1:]  # segment left / right of interior knot k: (B, m-1)
+        g2l, g2r = g2[:, :-1], g2[:, 1:]
+        g3l, g3r = g3[:, :-1], g3[:, 1:]
+        # Unknowns per knot k = 1..m-1, interleaved (v_k, a_k). Row v_k is the jump of the
+        # snap at knot k, row a_k the jump of the jerk (C4 and C3 continuity); the matrix is
+        # the Hessian of the integral of jerk^2 over the Hermite-quintic parameters (SPD):
+        #   v_k row: 168 g3[k-1] v[k-1] + 24 g2[k-1] a[k-1] + 192 (g3[k-1] + g3[k]) v[k]
+        #            + 36 (g2[k] - g2[k-1]) a[k] + 168 g3[k] v[k+1] - 24 g2[k] a[k+1]
+        #            = 360 (g^4 D)[k-1] + 360 (g^4 D)[k]
+        #   a_k row: -24 g2[k-1] v[k-1] - 3 g[k-1] a[k-1] + 36 (g2[k] - g2[k-1]) v[k]
+        #            + 9 (g[k-1] + g[k]) a[k] + 24 g2[k] v[k+1] - 3 g[k] a[k+1]
+        #            = 60 (g^3 D)[k] - 60 (g^3 D)[k-1]
+        diag_v = 192.0 * (g3l + g3r)
+        diag_a = 9.0 * (gl + gr)
+        wv = 1.0 / np.sqrt(diag_v)  # Jacobi scaling: unit diagonal
+        wa = 1.0 / np.sqrt(diag_a)
+        wv_prev = np.empty_like(wv)
+        wa_prev = np.empty_like(wa)
+        wv_prev[:, 1:] = wv[:, :-1]
+        wa_prev[:, 1:] = wa[:, :-1]
+        wv_prev[:, 0] = 0.0  # no coupling to the previous candidate's unknowns
+        wa_prev[:, 0] = 0.0
+        # Upper band storage for dpbsv (kd = 3): ab[3 - d, j] = A[j - d, j].
+        ab = np.zeros((4, bsz, m - 1, 2))
+        ab[3] = 1.0
+        ab[2, :, :, 0] = 24.0 * g2l * wa_prev * wv  # A[a_{k-1}, v_k]
+        ab[2, :, :, 1] = 36.0 * (g2r - g2l) * wv * wa  # A[v_k, a_k]
+        ab[1, :, :, 0] = 168.0 * g3l * wv_prev * wv  # A[v_{k-1}, v_k]
+        ab[1, :, :, 1] = -3.0 * gl * wa_prev * wa  # A[a_{k-1}, a_k]
+        ab[0, :, :, 1] = -24.0 * g2l * wv_prev * wa  # A[v_{k-1}, a_k]
+        g3d = g3 * self.delta  # (n, B, m)
+        g4d = g3d * g
+        rhs = np.empty((n, bsz, m - 1, 2))
+        rhs[..., 0] = 360.0 * (g4d[:, :, :-1] + g4d[:, :, 1:])
+        rhs[..., 1] = 60.0 * (g3d[:, :, 1:] - g3d[:, :, :-1])
+        # Known boundary derivatives move to the right-hand side.
+        v0, a0, v1, a1 = self.v0[:, :, 0], self.a0[:, :, 0], self.v1[:, :, 0], self.a1[:, :, 0]
+        rhs[:, :, 0, 0] -= 168.0 * g3[:, 0] * v0 + 24.0 * g2[:, 0] * a0
+        rhs[:, :, 0, 1] -= -24.0 * g2[:, 0] * v0 - 3.0 * g[:, 0] * a0
+        rhs[:, :, -1, 0] -= 168.0 * g3[:, -1] * v1 - 24.0 * g2[:, -1] * a1
+        rhs[:, :, -1, 1] -= 24.0 * g2[:, -1] * v1 - 3.0 * g[:, -1] * a1
+        w = np.stack((wv, wa), axis=-1)  # (B, m-1, 2)
+        rhs *= w
+        factor, x, info = lapack.dpbsv(
+            ab.reshape(4, -1), rhs.reshape(n, -1).T, lower=0, overwrite_ab=1, overwrite_b=1
+        )
+        if info != 0:
+            raise SplineError(
+                "ill-conditioned intervals: the quintic spline system is numerically "
+                f"singular (LAPACK info {info}); make the intervals less disparate"
+            )
+        pivots = factor[3].reshape(bsz, -1) ** 2
+        estimate = 1.0 / pivots.min(axis=1)
+        if not (estimate <= _PIVOT_LIMIT).all():
+            bad = ~(estimate <= _PIVOT_LIMIT)
+            raise SplineError(
+                "ill-conditioned intervals: the quintic spline system has an estimated "
+                f"condition number above {_PIVOT_LIMIT:g} (worst {np.nanmax(estimate):.3g}); "
+                "make the intervals less disparate" + _bad_rows_message(bad, batched)
+            )
+        x = x.T.reshape(n, bsz, m - 1, 2) * w
+        v[:, :, 1:m] = x[..., 0]
+        a[:, :, 1:m] = x[..., 1]
+        return v, a
+
+    def coefficients(self, dt: FloatArray, batched: bool) -> tuple[list[FloatArray], FloatArray]:
+        """Per-segment power coefficients in the normalized variable ``tau = (t - t_i) / dt_i``.
+
+        Returns:
+            ``d`` (list of p + 1 arrays (n, B, m)) with ``q(t_i + tau dt_i) = sum_k d_k tau^k``,
+            and ``g = 1 / dt`` (B, m) [1/s].
+        """
+        g = 1.0 / dt
+        h = dt[None]
+        q0, delta = self.q_left, self.delta
+        if self.degree == 3:
+            v = self._cubic_velocities(g, batched)
+            vl = v[:, :, :-1] * h
+            vr = v[:, :, 1:] * h
+            d2 = 3.0 * delta - 2.0 * vl - vr
+            d3 = vl + vr - 2.0 * delta
+            d = [np.broadcast_to(q0, vl.shape), vl, d2, d3]
+            return d, g
+        v, a = self._quintic_derivatives(g, batched)
+        vl = v[:, :, :-1] * h
+        vr = v[:, :, 1:] * h
+        h2 = h * h
+        al = a[:, :, :-1] * h2
+        ar = a[:, :, 1:] * h2
+        # Quintic Hermite segment through (q, v, a) at both ends, in tau.
+        d3 = 10.0 * delta - 6.0 * vl - 4.0 * vr - 1.5 * al + 0.5 * ar
+        d4 = -15.0 * delta + 8.0 * vl + 7.0 * vr + 1.5 * al - ar
+        d5 = 6.0 * delta - 3.0 * (vl + vr) - 0.5 * (al - ar)
+        d = [np.broadcast_to(q0, vl.shape), vl, 0.5 * al, d3, d4, d5]
+        return d, g
+
+
+# --------------------------------------------------------------------------------------------
+# Exact peaks of piecewise polynomials
+# --------------------------------------------------------------------------------------------
+
+
+def _horner(coef: tuple[FloatArray, ...], x: FloatArray) -> FloatArray:
+    """Evaluate ``sum_k coef[k] x^k``; coefficients broadcast against x."""
+    out = coef[-1] * x
+    out += coef[-2]
+    for c in coef[-3::-1]:
+        out *= x
+        out += c
+    return out
+
+
+def _newton(
+    coef: tuple[FloatArray, ...],
+    dcoef: tuple[FloatArray, ...],
+    second: tuple[FloatArray, ...],
+    lo: FloatArray,
+    hi: FloatArray,
+    flo: FloatArray,
+    fhi: FloatArray,
+) -> FloatArray:
+    """Root of a polynomial f that is monotone and of one convexity on each bracket [lo, hi].
+
+    Started from the Fourier end point (where f and f'' share a sign), Newton's iterates stay
+    in the bracket and converge monotonically; they are clipped to it against rounding. The
+    root is wanted for the value of the antiderivative F there (a peak of F), so an entry
+    stops once the Newton estimate of the remaining change of F, ``|f * step|``, is below
+    1e-15 of F's variation over the bracket: simple roots need a few iterations, and
+    near-multiple roots (where F is flat) stop long before the root itself is resolved.
+    After a few full-array iterations only the unfinished entries go on.
+    """
+    mid = 0.5 * (lo + hi)
+    x = np.where(flo * _horner(second, mid) > 0.0, lo, hi)
+    tol = 1e-15 * np.maximum(np.abs(flo), np.abs(fhi)) * (hi - lo)
+    out = x
+    where = None  # indices into out of the entries still iterating (None: all)
+    for it in range(_NEWTON_MAX_ITER):
+        f = _horner(coef, x)
+        step = f / _horner(dcoef, x)
+        x = np.fmin(np.fmax(x - step, lo), hi)
+        done = np.abs(f * step) <= tol
+        if where is None:
+            out = x
+        else:
+            out[where] = x
+        if done.all():
+            break
+        if it >= 3:
+            keep = np.flatnonzero(~done)
+            if keep.size < 0.5 * done.size:
+                where = keep if where is None else where[keep]
+                x, lo, hi, tol = x[keep], lo[keep], hi[keep], tol[keep]
+                coef = tuple(c[keep] for c in coef)
+                dcoef = tuple(c[keep] for c in dcoef)
+    return out
+
+
+def _scatter_extreme(
+    values: FloatArray, groups: FloatArray, size: int, fill: FloatArray, ufunc: np.ufunc
+) -> FloatArray:
+    out = fill.copy()
+    if values.size:
+        ufunc.at(out, groups, values)
+    return out
+
+
+def _cubic_peaks(d: list[FloatArray], g: FloatArray) -> tuple[FloatArray, ...]:
+    """Exact extremes of cubic segments. d: 4 arrays (n, B, m); g: (B, m) [1/s]."""
+    d0, d1, d2, d3 = d
+    # Jerk is constant per segment; acceleration linear (extremes at the ends).
+    jerk = np.abs(6.0 * d3) * (g * g * g)
+    a_start = 2.0 * d2
+    acc = np.maximum(np.abs(a_start), np.abs(a_start + 6.0 * d3)) * (g * g)
+    # Velocity is quadratic: ends and the vertex tau = -d2 / (3 d3).
+    v_end = d1 + 2.0 * d2 + 3.0 * d3
+    tau = _clip01(-d2 / (3.0 * d3))
+    v_mid = d1 + tau * (2.0 * d2 + 3.0 * d3 * tau)
+    vel = np.maximum(np.maximum(np.abs(d1), np.abs(v_end)), np.abs(v_mid)) * g
+    # Position: ends and the real roots of the velocity (stable quadratic formula).
+    c2, c1, c0 = 3.0 * d3, 2.0 * d2, d1
+    sq = np.sqrt(c1 * c1 - 4.0 * c2 * c0)
+    big = -0.5 * (c1 + np.copysign(sq, c1))
+    r = np.stack((_clip01(big / c2), _clip01(c0 / big), np.ones_like(big)), axis=-1)
+    pos = _horner((d0[..., None], d1[..., None], d2[..., None], d3[..., None]), r)
+    pos = np.concatenate((d0[..., None], pos), axis=-1)
+    pmin = pos.min(axis=-1).min(axis=-1)
+    pmax = pos.max(axis=-1).max(axis=-1)
+    return pmin, pmax, vel.max(axis=-1), acc.max(axis=-1), jerk.max(axis=-1)
+
+
+def _quintic_peaks(d: list[FloatArray], g: FloatArray) -> tuple[FloatArray, ...]:
+    """Exact extremes of quintic segments. d: 6 arrays (n, B, m); g: (B, m) [1/s]."""
+    n, bsz, m = d[1].shape
+    k_all = n * bsz * m
+    d0, d1, d2, d3, d4, d5 = (np.ascontiguousarray(np.broadcast_to(c, (n, bsz, m))).ravel() for c in d)
+    gk = np.broadcast_to(g, (n, bsz, m)).ravel()
+    col = (slice(None), None)
+    # Jerk J = j0 + j1 tau + j2 tau^2 (quadratic): ends and the snap root -j1 / (2 j2).
+    j0, j1, j2 = 6.0 * d3, 24.0 * d4, 60.0 * d5
+    ts = _clip01(-j1 / (2.0 * j2))
+    # Jerk roots (critical points of the acceleration), stable quadratic formula.
+    sq = np.sqrt(j1 * j1 - 4.0 * j2 * j0)
+    big = -0.5 * (j1 + np.copysign(sq, j1))
+    r1 = _clip01(big / j2)
+    r2 = _clip01(j0 / big)
+    lo12 = np.fmin(r1, r2)
+    hi12 = np.fmax(r1, r2)
+    s0 = np.fmin(lo12, ts)
+    mid = np.fmax(lo12, ts)
+    s1 = np.fmin(mid, hi12)
+    s2 = np.fmax(mid, hi12)
+    # Breakpoints 0 <= s0 <= s1 <= s2 <= 1: on each piece the acceleration is monotone and of
+    # one convexity; they include every candidate for the jerk and acceleration extremes.
+    bp = np.empty((k_all, 5))
+    bp[:, 0] = 0.0
+    bp[:, 1] = s0
+    bp[:, 2] = s1
+    bp[:, 3] = s2
+    bp[:, 4] = 1.0
+    jv = _horner((j0[col], j1[col], j2[col]), bp)
+    jerk = np.abs(jv).max(axis=1) * (gk * gk * gk)
+    acoef = (2.0 * d2, j0, 12.0 * d4, 20.0 * d5)  # acceleration = derivative of velocity
+    acol = tuple(c[col] for c in acoef)
+    av = _horner(acol, bp)
+    acc = np.abs(av).max(axis=1) * (gk * gk)
+    # Acceleration roots, one per piece with a sign change: velocity extremes. Values within
+    # the rounding of their evaluation count as zero: a rest-to-rest end gives A(1) ~ 1e-16
+    # instead of 0, whose spurious sign change would be a triple root that Newton crawls to.
+    noise = _EVAL_NOISE * (np.abs(acoef[0]) + np.abs(acoef[1]) + np.abs(acoef[2]) + np.abs(acoef[3]))
+    av = np.where(np.abs(av) <= noise[col], 0.0, av)
+    lo, hi = bp[:, :-1], bp[:, 1:]
+    roots = lo.copy()  # where there is no root, a copy of the piece's start (a breakpoint)
+    flat = np.flatnonzero(av[:, :-1] * av[:, 1:] < 0.0)
+    if flat.size:
+        seg = flat >> 2
+        coef = tuple(c[seg] for c in acoef)
+        dcoef = (coef[1], 2.0 * coef[2], 3.0 * coef[3])
+        second = (dcoef[1], 2.0 * dcoef[2])
+        roots.ravel()[flat] = _newton(
+            coef, dcoef, second, lo.ravel()[flat], hi.ravel()[flat],
+            av[:, :-1].ravel()[flat], av[:, 1:].ravel()[flat],
+        )
+    vcoef = (d1, 2.0 * d2, 3.0 * d3, 4.0 * d4, 5.0 * d5)
+    vcol = tuple(c[col] for c in vcoef)
+    # Merged breakpoints, already sorted: bp[0] <= root[0] <= bp[1] <= ... <= bp[4]. On each
+    # piece the velocity is monotone (split at acceleration roots) and of one convexity
+    # (split at jerk roots).
+    bp9 = np.empty((k_all, 9))
+    bp9[:, 0::2] = bp
+    bp9[:, 1::2] = roots
+    vv = _horner(vcol, bp9)
+    vel = np.abs(vv).max(axis=1) * gk
+    noise = _EVAL_NOISE * (
+        np.abs(vcoef[0]) + np.abs(vcoef[1]) + np.abs(vcoef[2]) + np.abs(vcoef[3]) + np.abs(vcoef[4])
+    )
+    vv = np.where(np.abs(vv) <= noise[col], 0.0, vv)
+    # Velocity roots: position extremes.
+    groups_all = np.arange(k_all) // m  # (joint, candidate) of each segment
+    pcoef = (d0, d1, d2, d3, d4, d5)
+    pfill_min = np.minimum(d0, d0 + d1 + d2 + d3 + d4 + d5).reshape(n * bsz, m).min(axis=1)
+    pfill_max = np.maximum(d0, d0 + d1 + d2 + d3 + d4 + d5).reshape(n * bsz, m).max(axis=1)
+    flat = np.flatnonzero(vv[:, :-1] * vv[:, 1:] < 0.0)
+    # A velocity that is exactly zero at an interior breakpoint is a root the sign test
+    # above does not see (it only looks inside the pieces).
+    zero = np.flatnonzero(vv[:, 1:-1] == 0.0)
+    if flat.size or zero.size:
+        seg = flat >> 3
+        coef = tuple(c[seg] for c in vcoef)
+        dcoef = tuple(c[seg] for c in acoef)
+        second = (dcoef[1], 2.0 * dcoef[2], 3.0 * dcoef[3])
+        x = _newton(
+            coef, dcoef, second, bp9[:, :-1].ravel()[flat], bp9[:, 1:].ravel()[flat],
+            vv[:, :-1].ravel()[flat], vv[:, 1:].ravel()[flat],
+        )
+        if zero.size:
+            zseg = zero // 7
+            seg = np.concatenate((seg, zseg))
+            x = np.concatenate((x, bp9[:, 1:-1].ravel()[zero]))
+        pv = _horner(tuple(c[seg] for c in pcoef), x)
+        grp = groups_all[seg]
+        pmin = _scatter_extreme(pv, grp, n * bsz, pfill_min, np.minimum)
+        pmax = _scatter_extreme(pv, grp, n * bsz, pfill_max, np.maximum)
+    else:
+        pmin, pmax = pfill_min, pfill_max
+    shape = (n, bsz, m)
+    return (
+        pmin.reshape(n, bsz),
+        pmax.reshape(n, bsz),
+        vel.reshape(shape).max(axis=-1),
+        acc.reshape(shape).max(axis=-1),
+        jerk.reshape(shape).max(axis=-1),
+    )
+
+
+def _peaks_from_coefficients(d: list[FloatArray], g: FloatArray) -> tuple[FloatArray, ...]:
+    """Exact (position_min, position_max, |v|, |a|, |j|) maxima, each (n, B)."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        out = _cubic_peaks(d, g) if len(d) == 4 else _quintic_peaks(d, g)
+    return out
+
+
+def _finite_or_raise(arrays: tuple[FloatArray, ...], batched: bool) -> None:
+    ok = np.isfinite(arrays[0])
+    for arr in arrays[1:]:
+        ok &= np.isfinite(arr)
+    if not ok.all():
+        bad = ~ok.all(axis=0)
+        raise SplineError(
+            "the spline's peaks overflow or are not finite: the intervals are too short "
+            "for these via points" + _bad_rows_message(bad, batched)
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# PeakEvaluator: the optimizers' inner loop
+# --------------------------------------------------------------------------------------------
+
+
+class PeakEvaluator:
+    """Exact peaks of the spline through fixed via points, for many interval vectors.
+
+    Args:
+        q_via: joint via points (n_via, n_joints) [rad], n_via >= 2.
+        degree: 3 (cubic) or 5 (quintic).
+        boundary: start/end velocity (and acceleration for quintic); None is rest to rest.
+
+    Raises:
+        SplineError: bad shapes, non-finite values, unsupported degree.
+    """
+
+    def __init__(
+        self, q_via: ArrayLike, degree: int = 5, boundary: Boundary | None = None
+    ) -> None:
+        self.degree = _check_degree(degree)
+        self.q_via = _check_q_via(q_via)
+        self.q_via.setflags(write=False)
+        v0, v1, a0, a1, rest = _boundary_arrays(boundary, self.q_via.shape[1], self.degree)
+        self.rest_to_rest = rest
+        self._hermite = _Hermite(self.q_via, self.degree, v0, v1, a0, a1)
+
+    @property
+    def n_intervals(self) -> int:
+        """Number of intervals m = n_via - 1."""
+        return self._hermite.m
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return self._hermite.n
+
+    def _evaluate(self, dt: FloatArray, batched: bool) -> tuple[FloatArray, ...]:
+        d, g = self._hermite.coefficients(dt, batched)
+        out = _peaks_from_coefficients(d, g)
+        _finite_or_raise(out, batched)
+        return out
+
+    def peaks(self, dt: ArrayLike) -> Peaks:
+        """Exact peaks of the spline with intervals ``dt``.
+
+        Args:
+            dt: interval durations (n_via - 1,) [s], each finite and > 0.
+
+        Returns:
+            :class:`Peaks` with (n_joints,) arrays.
+
+        Raises:
+            SplineError: bad dt, or intervals so disparate that the system is ill-conditioned.
+        """
+        arr = _check_dt(dt, self._hermite.m, batched=False)
+        out = self._evaluate(arr, batched=False)
+        return Peaks(*(o[:, 0] for o in out), rest_to_rest=self.rest_to_rest)
+
+    def peaks_batch(self, dt: ArrayLike) -> PeakBatch:
+        """Exact peaks of a batch of candidates.
+
+        Args:
+            dt: interval durations (B, n_via - 1) [s], each finite and > 0.
+
+        Returns:
+            :class:`PeakBatch`: dict with keys position_min, position_max, velocity,
+            acceleration, jerk, each (B, n_joints) [rad, rad/s, rad/s^2, rad/s^3].
+
+        Raises:
+            SplineError: bad dt, or ill-conditioned rows (their indices are in the message).
+        """
+        arr = _check_dt(dt, self._hermite.m, batched=True)
+        out = self._evaluate(arr, batched=True)
+        return PeakBatch(
+            {key: np.ascontiguousarray(o.T) for key, o in zip(PEAK_KEYS, out, strict=True)},
+            rest_to_rest=self.rest_to_rest,
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# JointSpline and interpolate(): the paper's B-spline form (Eq. 4-10)
+# --------------------------------------------------------------------------------------------
+
+
+def _derivative_curves(
+    knots: FloatArray, ctrl: FloatArray, degree: int
+) -> list[tuple[FloatArray, FloatArray]]:
+    """Knots and control points of the derivative curves of order 0..degree (Eq. 10).
+
+    ``P^(k+1)_i = (p - k) (P^(k)_{i+1} - P^(k)_i) / (u_{i+p+1} - u_{i+k+1})``; the k-th
+    derivative curve has degree p - k and knots ``u[k : len(u) - k]``.
+    """
+    curves = [(knots, ctrl)]
+    p = degree
+    for k in range(degree):
+        prev = curves[-1][1]
+        n_ctrl = prev.shape[0]
+        i = np.arange(n_ctrl - 1)
+        span = knots[i + p + 1] - knots[i + k + 1]
+        nxt = (p - k) * (prev[1:] - prev[:-1]) / span[:, None]
+        curves.append((knots[k + 1 : len(knots) - k - 1], nxt))
+    return curves
+
+
+def _end_rows(knots: FloatArray, degree: int, order: int) -> tuple[FloatArray, FloatArray]:
+    """Coefficients of Q^(order) at the start (on P_0..P_order) and end (on P_{n-order}..P_n)."""
+    n_ctrl = len(knots) - degree - 1
+    size = order + 1
+    eye_start = np.zeros((n_ctrl, size))
+    eye_start[:size] = np.eye(size)
+    eye_end = np.zeros((n_ctrl, size))
+    eye_end[n_ctrl - size :] = np.eye(size)
+    start = _derivative_curves(knots, eye_start, degree)[order][1][0]
+    end = _derivative_curves(knots, eye_end, degree)[order][1][-1]
+    return start, end
+
+
+class JointSpline:
+    """A clamped B-spline joint trajectory (Eq. 4): ``q(t) = sum_i N_{i,p}(t) P_i``.
+
+    Built by :func:`interpolate`. Calling it evaluates positions or derivatives of every joint.
+
+    Args:
+        degree: 3 or 5.
+        knots: knot vector (n_ctrl + degree + 1,) [s], clamped (end knots repeated
+            degree + 1 times), interior knots strictly increasing, starting at 0.
+        control_points: (n_ctrl, n_joints) [rad].
+        rest_to_rest: whether the spline starts and ends at rest (used by :func:`time_scale`).
+
+    Attributes:
+        degree, knots, control_points, via_times (n_via,) [s], duration [s], rest_to_rest.
+    """
+
+    def __init__(
+        self,
+        degree: int,
+        knots: ArrayLike,
+        control_points: ArrayLike,
+        *,
+        rest_to_rest: bool = False,
+    ) -> None:
+        self.degree = _check_degree(degree)
+        p = self.degree
+        u = np.array(knots, dtype=float)
+        ctrl = np.array(control_points, dtype=float)
+        if ctrl.ndim != 2 or u.ndim != 1 or u.shape[0] != ctrl.shape[0] + p + 1:
+            raise SplineError(
+                f"control_points must be (n_ctrl, n_joints) and knots (n_ctrl + {p + 1},); "
+                f"got {ctrl.shape} and {u.shape}"
+            )
+        if ctrl.shape[0] < p + 1:
+            raise SplineError(f"a degree-{p} spline needs at least {p + 1} control points")
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(ctrl))):
+            raise SplineError("knots and control_points must be finite")
+        via = u[p : len(u) - p]
+        clamped = np.all(u[: p + 1] == u[0]) and np.all(u[len(u) - p - 1 :] == u[-1])
+        if not clamped or not np.all(np.diff(via) > 0) or u[0] != 0.0:
+            raise SplineError(
+                "knots must start at 0, repeat each end knot degree + 1 times and have "
+                "strictly increasing interior knots (Eq. 6)"
+            )
+        u.setflags(write=False)
+        ctrl.setflags(write=False)
+        via.setflags(write=False)
+        self.knots = u
+        self.control_points = ctrl
+        self.via_times = via
+        self.rest_to_rest = bool(rest_to_rest)
+        self._curves = [
+            BSpline(uk, pk, p - k, extrapolate=True)
+            for k, (uk, pk) in enumerate(_derivative_curves(u, ctrl, p))
+        ]
+
+    @property
+    def duration(self) -> float:
+        """Total time T [s]."""
+        return float(self.via_times[-1])
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return int(self.control_points.shape[1])
+
+    @property
+    def via_points(self) -> FloatArray:
+        """Positions at the via times (n_via, n_joints) [rad]."""
+        return self(self.via_times)
+
+    def __call__(self, t: ArrayLike, order: int = 0) -> FloatArray:
+        """Position (order 0) or derivative of every joint.
+
+        Args:
+            t: time(s) in [0, duration] (N,) or scalar [s].
+            order: 0 position [rad], 1 velocity [rad/s], 2 acceleration [rad/s^2],
+                3 jerk [rad/s^3], up to the degree.
+
+        Returns:
+            (N, n_joints) (N = 1 for a scalar t).
+        """
+        if isinstance(order, bool) or not isinstance(order, int | np.integer):
+            raise SplineError(f"order must be an integer 0..{self.degree}, got {order!r}")
+        if not 0 <= order <= self.degree:
+            raise SplineError(f"order must be in 0..{self.degree} for this spline, got {order}")
+        try:
+            x = np.atleast_1d(np.asarray(t, dtype=float))
+        except (TypeError, ValueError) as exc:
+            raise SplineError(f"t must be numeric times [s]: {exc}") from exc
+        if x.ndim != 1:
+            raise SplineError(f"t must be a scalar or a 1-D array of times, got shape {x.shape}")
+        tol = 1e-9 * max(self.duration, 1.0)
+        if not np.all((x >= -tol) & (x <= self.duration + tol)):
+            raise SplineError(
+                f"t must lie in [0, {self.duration:.6g}] s (the trajectory's duration)"
+            )
+        return self._curves[order](np.clip(x, 0.0, self.duration))
+
+    def _segment_coefficients(self) -> tuple[list[FloatArray], FloatArray]:
+        """Normalized power coefficients d_k (n, 1, m) per segment and g = 1/dt (1, m)."""
+        t = self.via_times
+        h = np.diff(t)
+        left = t[:-1]
+        d = []
+        fact = 1.0
+        for k in range(self.degree + 1):
+            if k:
+                fact *= k
+            dk = self._curves[k](left) * (h[:, None] ** k / fact)  # (m, n)
+            d.append(np.ascontiguousarray(dk.T)[:, None, :])
+        return d, (1.0 / h)[None, :]
+
+    def peaks(self) -> Peaks:
+        """Exact extremes over [0, T] of position, |velocity|, |acceleration| and |jerk|."""
+        d, g = self._segment_coefficients()
+        out = _peaks_from_coefficients(d, g)
+        _finite_or_raise(out, batched=False)
+        return Peaks(*(o[:, 0] for o in out), rest_to_rest=self.rest_to_rest)
+
+
+def interpolate(
+    q_via: ArrayLike,
+    dt: ArrayLike,
+    degree: int = 5,
+    boundary: Boundary | None = None,
+) -> JointSpline:
+    """Clamped B-spline of degree 3 or 5 through every via point (Eq. 6-9).
+
+    Args:
+        q_via: joint via points (n_via, n_joints) [rad], n_via >= 2.
+        dt: interval durations (n_via - 1,) [s], finite and > 0; via point i is reached at
+            ``t_i = sum(dt[:i])``.
+        degree: 3 (cubic: C2, boundary velocities) or 5 (quintic: C4, boundary velocities and
+            accelerations).
+        boundary: start/end velocity (and acceleration); None is rest to rest. A cubic uses
+            the velocities only.
+
+    Returns:
+        :class:`JointSpline` with knots ``[t_0]*(p+1), t_1..t_{m-1}, [t_m]*(p+1)``.
+
+    Raises:
+        SplineError: bad shapes or values, or an ill-conditioned system (same criteria as
+            :class:`PeakEvaluator`, plus a residual check of the solved conditions).
+    """
+    p = _check_degree(degree)
+    q = _check_q_via(q_via)
+    m, n = q.shape[0] - 1, q.shape[1]
+    h = _check_dt(dt, m, batched=False)
+    v0, v1, a0, a1, rest = _boundary_arrays(boundary, n, p)
+    # Same conditioning checks as the fast path, so that whatever the optimizers accept can
+    # be built.
+    _Hermite(q, p, v0, v1, a0, a1).coefficients(h, batched=False)
+    t = np.concatenate(([0.0], np.cumsum(h[0])))
+    knots = np.concatenate((np.full(p, t[0]), t, np.full(p, t[-1])))  # Eq. (6)
+    n_ctrl = m + p
+    n_bc = (p - 1) // 2  # boundary derivative orders per end: 1 (cubic), 2 (quintic)
+    # Rows: Q(t0), Q'(t0)[, Q''(t0)], Q(t1) .. Q(t_{m-1}) (Eq. 8), [Q''(tm),] Q'(tm), Q(tm)
+    # (Eq. 9). Banded with kl = ku = n_bc.
+    dense_rows = np.zeros((n_ctrl, p + 1))  # row values on columns first_col .. first_col + p
+    first_col = np.zeros(n_ctrl, dtype=int)
+    rhs = np.zeros((n_ctrl, n))
+    dense_rows[0, 0] = 1.0
+    rhs[0] = q[0]
+    dense_rows[-1, 0] = 1.0
+    first_col[-1] = n_ctrl - 1
+    rhs[-1] = q[-1]
+    starts = (v0, a0)
+    ends = (v1, a1)
+    for order in range(1, n_bc + 1):
+        row_s, row_e = _end_rows(knots, p, order)
+        dense_rows[order, : order + 1] = row_s
+        rhs[order] = starts[order - 1]
+        dense_rows[n_ctrl - 1 - order, : order + 1] = row_e
+        first_col[n_ctrl - 1 - order] = n_ctrl - 1 - order
+        rhs[n_ctrl - 1 - order] = ends[order - 1]
+    if m > 1:
+        # Basis values at the interior knots (Eq. 8): each CSR row holds the p + 1 basis
+        # functions of the knot's span, N_i .. N_{i+p} (the last one is zero at t_i).
+        design = BSpline.design_matrix(t[1:-1], knots, p).tocsr()
+        idx = design.indices.reshape(m - 1, p + 1)
+        if not np.all(np.diff(idx, axis=1) == 1):
+            raise SplineError("internal error: unexpected B-spline design matrix layout")
+        for_row = np.arange(1, m) + n_bc
+        dense_rows[for_row] = design.data.reshape(m - 1, p + 1)
+        first_col[for_row] = idx[:, 0]
+        rhs[for_row] = q[1:-1]
+    # Row equilibration, then banded LU with partial pivoting.
+    scale = 1.0 / np.max(np.abs(dense_rows), axis=1)
+    dense_rows *= scale[:, None]
+    kl = ku = n_bc
+    ab = np.zeros((kl + ku + 1, n_ctrl))
+    rr = np.repeat(np.arange(n_ctrl), p + 1)
+    cc = (first_col[:, None] + np.arange(p + 1)[None, :]).ravel()
+    vv = dense_rows.ravel()
+    keep = (cc < n_ctrl) & (vv != 0.0)
+    rr, cc, vv = rr[keep], cc[keep], vv[keep]
+    if np.any(np.abs(rr - cc) > kl):
+        raise SplineError("internal error: collocation matrix is not banded as expected")
+    ab[ku + rr - cc, cc] = vv
+    try:
+        ctrl = scipy.linalg.solve_banded((kl, ku), ab, rhs * scale[:, None], check_finite=False)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise SplineError(f"B-spline collocation system is singular: {exc}") from exc
+    spline = JointSpline(p, knots, ctrl, rest_to_rest=rest)
+    # Residual of the interpolation (Eq. 8) and boundary (Eq. 9) conditions.
+    err = np.abs(spline(t) - q).max()
+    size = np.abs(q).max() + np.abs(np.diff(q, axis=0)).max()
+    bad = not err <= _RESIDUAL_RTOL * max(size, 1e-300)
+    for order in range(1, n_bc + 1):
+        got = spline(np.array([0.0, t[-1]]), order)
+        want = np.stack((starts[order - 1], ends[order - 1]))
+        ref = np.abs(spline.control_points).max() * float(np.max(1.0 / h)) ** order
+        bad |= not np.abs(got - want).max() <= _RESIDUAL_RTOL * max(ref, 1e-300)
+    if bad:
+        raise SplineError(
+            "ill-conditioned intervals: the B-spline does not meet its interpolation and "
+            "boundary conditions to working accuracy; make the intervals less disparate"
+        )
+    return spline
+
+
+__all__ = [
+    "DEGREES",
+    "JointSpline",
+    "PeakBatch",
+    "PeakEvaluator",
+    "Peaks",
+    "interpolate",
+    "peak_ratios",
+    "position_excess",
+    "time_scale",
+]

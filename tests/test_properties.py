@@ -1,0 +1,447 @@
+"""Property tests of the planner: every trajectory it returns meets its limits (issue 7).
+
+For random joint via points (2 to 30, and one run with 200), random limits, both spline
+degrees and every method, the plan returned by `hstraj.planner.plan_joints`:
+
+- passes through its via points (1e-9 rad);
+- respects every limit, checked three independent ways: the exported CSV samples read back
+  with the csv module (|v|, |a|, |j| at every sample, and between samples by the Lipschitz
+  and trapezoid bounds the limits imply for the sampled positions and velocities), and the
+  exact peaks of a spline rebuilt with scipy's ``make_interp_spline`` from the result's via
+  times and via points (no hstraj.spline code), maximised on a dense grid refined by
+  ``minimize_scalar``: every ratio <= 1 + 1e-9;
+- never has an interval below its Eq. (14) lower bound (computed here from the via points);
+- is reproducible: the same seed gives bit-identical intervals;
+- reports ``feasible`` truthfully: False exactly when the rebuilt path leaves the joint range.
+
+The nasty cases are drawn on purpose: repeated consecutive via points (one joint, or all
+joints, not moving), one joint moving while the others stay still, a nearly zero segment
+next to a long one, a path where nothing moves at all.
+
+Set ``HSTRAJ_EXPLORE=1`` for a long, randomised run (the default is a short, derandomised one
+so that the suite is reproducible).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from numpy.typing import NDArray
+from scipy.interpolate import BSpline, make_interp_spline
+from scipy.optimize import minimize_scalar
+
+from hstraj.limits import Limits
+from hstraj.planner import PlanResult, plan_joints
+
+METHODS = ("nhs", "ihs", "hs", "sqp")
+SPLINES = {"cubic": 3, "quintic": 5}
+RATIO_TOL = 1e-9  # the issue's bound: peak / limit <= 1 + 1e-9
+VIA_TOL = 1e-9  # [rad]
+SAMPLES = 2500  # exported samples per trajectory (rate = SAMPLES / T)
+GRID = 129  # reference grid points per segment, before local refinement
+
+_EXPLORE = bool(os.environ.get("HSTRAJ_EXPLORE"))
+
+
+def _settings(examples: int) -> settings:
+    return settings(
+        max_examples=examples * (20 if _EXPLORE else 1),
+        deadline=None,
+        derandomize=not _EXPLORE,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Strategies
+# --------------------------------------------------------------------------------------------
+
+NASTY = (
+    "plain",
+    "repeated_point",  # two identical consecutive via points: all joints still for a segment
+    "joint_still",  # one joint does not move in one segment
+    "one_joint_moves",  # one joint moves, every other joint stays where it is
+    "long_short",  # a nearly zero segment beside a long one
+    "nothing_moves",  # every via point the same
+)
+
+
+@dataclass(frozen=True)
+class JointProblem:
+    """One random planning problem."""
+
+    q_via: NDArray[np.float64]
+    limits: Limits
+    nasty: str
+
+    def __repr__(self) -> str:  # hypothesis prints this on failure: make it reusable
+        lim = self.limits
+        return (
+            f"JointProblem(nasty={self.nasty!r}, q_via=np.array({self.q_via.tolist()!r}), "
+            f"V={lim.velocity.tolist()}, A={lim.acceleration.tolist()}, "
+            f"J={lim.jerk.tolist()}, lower={_list(lim.position_lower)}, "
+            f"upper={_list(lim.position_upper)})"
+        )
+
+
+def _list(a: NDArray[np.float64] | None) -> list[float] | None:
+    return None if a is None else a.tolist()
+
+
+_angle = st.floats(-3.0, 3.0, allow_nan=False, allow_infinity=False, allow_subnormal=False)
+
+
+@st.composite
+def joint_problems(draw: st.DrawFn, max_via: int = 30) -> JointProblem:
+    n_joints = draw(st.integers(1, 6), label="n_joints")
+    n_via = draw(st.integers(2, max_via), label="n_via")
+    q = np.array(draw(arrays(np.float64, (n_via, n_joints), elements=_angle)), dtype=float)
+    nasty = draw(st.sampled_from(NASTY), label="nasty")
+    i = draw(st.integers(0, n_via - 2), label="segment")
+    j = draw(st.integers(0, n_joints - 1), label="joint")
+    if nasty == "repeated_point":
+        q[i + 1] = q[i]
+    elif nasty == "joint_still":
+        q[i + 1, j] = q[i, j]
+    elif nasty == "one_joint_moves":
+        others = [k for k in range(n_joints) if k != j]
+        q[:, others] = q[0, others]
+    elif nasty == "long_short":
+        tiny = draw(st.floats(1e-7, 1e-3), label="tiny")
+        q[i + 1] = q[i] + tiny
+        if i + 2 < n_via:
+            q[i + 2] = q[i + 1] + draw(st.sampled_from([-3.0, 3.0]), label="long")
+    elif nasty == "nothing_moves":
+        q[:] = q[0]
+
+    def positive(lo: float, hi: float, label: str) -> NDArray[np.float64]:
+        values = draw(
+            st.lists(st.floats(lo, hi), min_size=n_joints, max_size=n_joints), label=label
+        )
+        return np.array(values)
+
+    velocity = positive(0.1, 10.0, "velocity")
+    acceleration = positive(0.1, 20.0, "acceleration")
+    jerk = positive(0.1, 100.0, "jerk")
+    lower = upper = None
+    if draw(st.booleans(), label="position_limits"):
+        margin = draw(st.sampled_from([0.0, 0.05, 1.0, 10.0]), label="margin")
+        lower = q.min(axis=0) - margin
+        upper = q.max(axis=0) + margin
+    return JointProblem(q, Limits(velocity, acceleration, jerk, lower, upper), nasty)
+
+
+# --------------------------------------------------------------------------------------------
+# Independent references
+# --------------------------------------------------------------------------------------------
+
+
+def eq14(q_via: NDArray[np.float64], velocity: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Eq. (14): lb_i = max_j |q_{i+1,j} - q_{i,j}| / V_j, written out with loops."""
+    out = np.zeros(q_via.shape[0] - 1)
+    for i in range(q_via.shape[0] - 1):
+        out[i] = max(abs(q_via[i + 1, k] - q_via[i, k]) / velocity[k] for k in range(len(velocity)))
+    return out
+
+
+def reference_spline(via_times: NDArray[np.float64], q_via: NDArray[np.float64], degree: int) -> BSpline:
+    """scipy's interpolating spline of the given degree, rest to rest at both ends.
+
+    For odd degree with end derivatives given, ``make_interp_spline`` puts the knots at the
+    data sites with the end knots repeated degree + 1 times: the paper's Eq. (6) knot vector,
+    and with Eq. (8)-(9) the same unique spline.
+    """
+    zeros = np.zeros(q_via.shape[1])
+    ends = [(order, zeros) for order in range(1, (degree - 1) // 2 + 1)]
+    return make_interp_spline(via_times, q_via, k=degree, bc_type=(ends, ends))
+
+
+def exact_extremes(
+    spline: BSpline, via_times: NDArray[np.float64], order: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Min and max of the order-th derivative per joint: dense grid, then Brent refinement."""
+    f = spline.derivative(order) if order else spline
+    n_joints = spline.c.shape[1]
+    m = via_times.shape[0] - 1
+    u = np.linspace(0.0, 1.0, GRID)
+    # (m, GRID) times; the end points of every segment are on the grid
+    grid = via_times[:-1, None] + np.diff(via_times)[:, None] * u[None, :]
+    values = f(grid.ravel()).reshape(m, GRID, n_joints)
+    lo = values.min(axis=(0, 1))
+    hi = values.max(axis=(0, 1))
+    for sign, best in ((1.0, hi), (-1.0, lo)):
+        for k in range(n_joints):
+            seg_best = sign * values[:, :, k]
+            top = seg_best.max()
+            span = max(abs(top), 1e-300)
+            for s in np.flatnonzero(seg_best.max(axis=1) >= top - 1e-2 * span):
+                g = int(np.argmax(seg_best[s]))
+                a = grid[s, max(g - 1, 0)]
+                b = grid[s, min(g + 1, GRID - 1)]
+                if not b > a:
+                    continue
+                res = minimize_scalar(
+                    lambda t, k=k: -sign * float(f(t)[k]),
+                    bounds=(a, b),
+                    method="bounded",
+                    options={"xatol": 1e-13 * max(1.0, via_times[-1])},
+                )
+                value = -float(res.fun)
+                if value > sign * best[k]:
+                    best[k] = sign * value
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class Exported:
+    """The CSV export read back with the csv module."""
+
+    time: NDArray[np.float64]
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    acceleration: NDArray[np.float64]
+    jerk: NDArray[np.float64]
+
+
+def read_back(result: PlanResult, folder: Path) -> tuple[Exported, dict]:
+    duration = result.trajectory.duration
+    rate = SAMPLES / duration
+    csv_path = result.trajectory.to_csv(folder / "trajectory.csv", rate)
+    json_path = result.trajectory.to_json(folder / "trajectory.json", rate)
+    with open(csv_path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.reader(handle))
+    header, body = rows[0], np.array([[float(x) for x in r] for r in rows[1:]])
+    names = result.joint_names
+    assert header == ["time"] + [f"{n}_{s}" for n in names for s in ("pos", "vel", "acc", "jerk")]
+    block = body[:, 1:].reshape(body.shape[0], len(names), 4)
+    exported = Exported(body[:, 0], *(block[:, :, i] for i in range(4)))
+    with open(json_path, encoding="utf-8") as handle:
+        doc = json.load(handle)
+    return exported, doc
+
+
+# --------------------------------------------------------------------------------------------
+# The checks
+# --------------------------------------------------------------------------------------------
+
+
+def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals: int) -> None:
+    q, lim = problem.q_via, problem.limits
+    n_via, n_joints = q.shape
+    dt = np.asarray(result.intervals)
+    vt = np.asarray(result.via_times)
+
+    # -- shape and bookkeeping, and no NaN anywhere
+    assert dt.shape == (n_via - 1,) and vt.shape == (n_via,)
+    assert np.all(np.isfinite(dt)) and np.all(dt > 0)
+    assert math.isfinite(result.total_time)
+    np.testing.assert_allclose(vt, np.concatenate(([0.0], np.cumsum(dt))), rtol=1e-12, atol=0)
+    assert result.total_time == pytest.approx(dt.sum(), rel=1e-12)
+    assert result.trajectory.duration == pytest.approx(result.total_time, rel=1e-12)
+    for r in result.peak_ratio.values():
+        assert np.all(np.isfinite(r))
+    # the optimizer's budget ends the run (plus the planner's few set-up and final checks)
+    assert result.evaluations <= max_evals + 5
+
+    # -- Eq. (14): no interval is shorter than its slowest joint's move at full speed
+    lb = eq14(q, lim.velocity)
+    assert np.all(dt >= lb * (1.0 - 1e-12)), (dt, lb)
+    assert result.total_time >= lb.sum() * (1.0 - 1e-12)
+
+    # -- via points, through the trajectory object and the JSON export
+    at_via = result.trajectory(vt, 0)
+    assert np.abs(at_via - q).max() <= VIA_TOL
+    with tempfile.TemporaryDirectory() as tmp:
+        exported, doc = read_back(result, Path(tmp))
+    np.testing.assert_allclose(doc["hstraj"]["via_times"], vt, rtol=0, atol=1e-12)
+    assert np.abs(np.array(doc["hstraj"]["via_points"]) - q).max() <= VIA_TOL
+    assert doc["joint_names"] == list(result.joint_names)
+
+    # -- the exported samples, read back: the limits at every sample ...
+    t, p, v, a, j = (
+        exported.time, exported.position, exported.velocity, exported.acceleration, exported.jerk
+    )
+    one = 1.0 + RATIO_TOL
+    assert t[0] == 0.0 and t[-1] == pytest.approx(result.total_time, rel=1e-12)
+    assert np.all(np.diff(t) > 0)
+    assert np.abs(p[0] - q[0]).max() <= VIA_TOL and np.abs(p[-1] - q[-1]).max() <= VIA_TOL
+    assert np.all(np.abs(v) <= lim.velocity * one), np.abs(v).max(axis=0) / lim.velocity
+    assert np.all(np.abs(a) <= lim.acceleration * one)
+    assert np.all(np.abs(j) <= lim.jerk * one)
+    # rest to rest at both ends
+    assert np.all(np.abs(v[[0, -1]]) <= 1e-8 * lim.velocity)
+    if degree == 5:
+        assert np.all(np.abs(a[[0, -1]]) <= 1e-8 * lim.acceleration)
+    # ... and between samples: a function whose derivative is bounded by L changes by at most
+    # L h over a step h, and the trapezoid rule integrates it within L h^2 / 4.
+    h = np.diff(t)[:, None]
+    dp, dv, da = np.diff(p, axis=0), np.diff(v, axis=0), np.diff(a, axis=0)
+    eps_p = 1e-13 * (1.0 + np.abs(p).max())
+    eps_v = 1e-12 * lim.velocity
+    eps_a = 1e-12 * lim.acceleration
+    assert np.all(np.abs(dp) <= h * lim.velocity * one + eps_p)
+    assert np.all(np.abs(dv) <= h * lim.acceleration * one + eps_v)
+    assert np.all(np.abs(da) <= h * lim.jerk * one + eps_a)
+    trap_p = np.abs(dp - h * (v[1:] + v[:-1]) / 2.0)
+    trap_v = np.abs(dv - h * (a[1:] + a[:-1]) / 2.0)
+    assert np.all(trap_p <= lim.acceleration * one * h**2 / 4.0 + eps_p + h * eps_v), trap_p.max()
+    assert np.all(trap_v <= lim.jerk * one * h**2 / 4.0 + eps_v + h * eps_a), trap_v.max()
+
+    # -- an independent rebuild from (via_times, via points): it is the exported trajectory ...
+    ref = reference_spline(vt, q, degree)
+    scale = {0: 1.0 + np.abs(q).max(), 1: lim.velocity, 2: lim.acceleration, 3: lim.jerk}
+    # rounding of positions of size |q| amplified by the shortest interval, per derivative
+    noise = 1e3 * np.finfo(float).eps * (1.0 + np.abs(q).max()) / dt.min() ** np.arange(4)
+    for order, sampled in enumerate((p, v, a, j)):
+        if degree == 3 and order == 3:
+            # cubic jerk jumps at the via points; compare off the knots only
+            keep = np.min(np.abs(t[:, None] - vt[None, :]), axis=1) > 1e-9 * vt[-1]
+            got, want = sampled[keep], ref.derivative(3)(t[keep])
+        else:
+            got = sampled
+            want = (ref.derivative(order) if order else ref)(t)
+        err = np.abs(got - want)
+        assert np.all(err <= 1e-6 * scale[order] + noise[order]), (order, err.max())
+    # ... and its exact peaks meet every limit
+    ratios = {}
+    for order, key, limit in (
+        (1, "velocity", lim.velocity),
+        (2, "acceleration", lim.acceleration),
+        (3, "jerk", lim.jerk),
+    ):
+        lo, hi = exact_extremes(ref, vt, order)
+        ratios[key] = np.maximum(np.abs(lo), np.abs(hi)) / limit
+        assert np.all(ratios[key] <= one), (key, ratios[key])
+        # the planner's own reported ratios agree with the reference
+        np.testing.assert_allclose(result.peak_ratio[key], ratios[key], rtol=1e-6, atol=1e-9)
+    pmin, pmax = exact_extremes(ref, vt, 0)
+    excess = np.zeros(n_joints)
+    if lim.position_lower is not None:
+        excess = np.maximum(excess, lim.position_lower - pmin)
+    if lim.position_upper is not None:
+        excess = np.maximum(excess, pmax - lim.position_upper)
+
+    # -- the verdict is true: feasible exactly when the path stays in the joint range
+    if result.feasible:
+        assert np.all(excess <= 1e-9), excess
+        if lim.position_lower is not None:
+            assert np.all(p >= lim.position_lower - 1e-9)
+            assert np.all(p <= lim.position_upper + 1e-9)
+    else:
+        assert np.any(excess > -1e-9), "reported infeasible but every limit holds"
+        assert "breaks a limit" in result.message
+
+
+def _plan(problem: JointProblem, spline: str, method: str, max_evals: int) -> PlanResult:
+    return plan_joints(
+        problem.q_via, problem.limits, spline=spline, method=method, seed=7, max_evals=max_evals
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The properties
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("spline", sorted(SPLINES))
+@_settings(8)
+@given(problem=joint_problems(), max_evals=st.sampled_from([40, 300]))
+def test_every_plan_meets_its_limits(
+    spline: str, method: str, problem: JointProblem, max_evals: int
+) -> None:
+    result = _plan(problem, spline, method, max_evals)
+    check_plan(result, problem, SPLINES[spline], max_evals)
+
+
+@_settings(12)
+@given(
+    problem=joint_problems(max_via=12),
+    spline=st.sampled_from(sorted(SPLINES)),
+    method=st.sampled_from(METHODS),
+)
+def test_same_seed_same_plan(problem: JointProblem, spline: str, method: str) -> None:
+    first = _plan(problem, spline, method, 200)
+    second = _plan(problem, spline, method, 200)
+    assert np.array_equal(first.intervals, second.intervals)
+    assert first.total_time == second.total_time
+    assert first.feasible == second.feasible
+
+
+# --------------------------------------------------------------------------------------------
+# Explicit nasty cases (not left to chance)
+# --------------------------------------------------------------------------------------------
+
+
+def _limits(n: int, lower: float | None = None, upper: float | None = None) -> Limits:
+    lo = None if lower is None else np.full(n, lower)
+    hi = None if upper is None else np.full(n, upper)
+    return Limits(np.full(n, 1.5), np.full(n, 3.0), np.full(n, 10.0), lo, hi)
+
+
+NASTY_PATHS = {
+    "repeated_point": np.array([[0.0, 0.0], [1.0, -1.0], [1.0, -1.0], [0.0, 0.5]]),
+    "joint_still": np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.5, 1.0]]),
+    "one_joint_moves": np.array([[0.2, 0.0, -1.0], [0.2, 2.0, -1.0], [0.2, -1.0, -1.0]]),
+    "long_short": np.array([[0.0, 0.0], [1e-6, 0.0], [3.0, -3.0], [3.0 + 1e-7, -3.0]]),
+    "nothing_moves": np.zeros((5, 3)),
+    "two_points": np.array([[0.0], [2.5]]),
+}
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("spline", sorted(SPLINES))
+@pytest.mark.parametrize("name", sorted(NASTY_PATHS))
+def test_nasty_paths(name: str, spline: str, method: str) -> None:
+    q = NASTY_PATHS[name]
+    problem = JointProblem(q, _limits(q.shape[1], -10.0, 10.0), name)
+    result = _plan(problem, spline, method, 300)
+    check_plan(result, problem, SPLINES[spline], 300)
+    assert result.feasible
+
+
+def test_two_hundred_via_points(rng: np.random.Generator) -> None:
+    q = np.cumsum(rng.uniform(-0.4, 0.4, (200, 6)), axis=0)
+    q[50] = q[49]  # a segment where nothing moves
+    q[120:140, 2] = q[120, 2]  # one joint resting for a while
+    problem = JointProblem(q, _limits(6), "200 via points")
+    for spline in sorted(SPLINES):
+        for method in ("nhs", "sqp"):
+            result = _plan(problem, spline, method, 150)
+            check_plan(result, problem, SPLINES[spline], 150)
+            assert result.feasible
+
+
+def test_the_reference_is_not_the_code_under_test() -> None:
+    """The checks above can fail: a plan whose intervals were shrunk breaks them."""
+    q = NASTY_PATHS["joint_still"]
+    problem = JointProblem(q, _limits(2), "shrunk")
+    result = _plan(problem, "quintic", "nhs", 200)
+    check_plan(result, problem, 5, 200)
+    from dataclasses import replace
+
+    from hstraj.spline import interpolate
+    from hstraj.trajectory import Trajectory
+
+    fast = result.intervals * 0.98
+    spline = interpolate(q, fast, 5)
+    shrunk = replace(
+        result,
+        intervals=fast,
+        via_times=np.asarray(spline.via_times),
+        total_time=float(fast.sum()),
+        trajectory=Trajectory(spline, result.joint_names),
+    )
+    with pytest.raises(AssertionError):
+        check_plan(shrunk, problem, 5, 200)
