@@ -254,6 +254,32 @@ class TimingProblem:
         parts.append(np.nan_to_num(hi - pk["position_max"][0], posinf=0.0))
         return np.concatenate(parts)
 
+    def segment_ratios(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Tightest limit of every segment, on the time-scaling scale.
+
+        ``r_i = max_j max(v_ij / V_j, sqrt(a_ij / A_j), cbrt(j_ij / J_j))`` with v_ij, a_ij,
+        j_ij the exact peaks of joint j on segment i. Stretching every interval by s divides
+        every r_i by s, so ``max_i r_i`` is the time-scaling factor s*.
+
+        Args:
+            dt: intervals (B, m) [s].
+
+        Returns:
+            r (B, m) [-] and the position excess (B,) [rad] (>= 0; 0 is within range).
+        """
+        dt = np.atleast_2d(np.asarray(dt, dtype=float))
+        pk = self.evaluator.peaks_batch(dt, per_segment=True)
+        self.evaluations += dt.shape[0]
+        lim = self.limits
+        r = np.maximum.reduce(
+            [
+                (pk["velocity"] / lim.velocity).max(axis=2),
+                np.sqrt((pk["acceleration"] / lim.acceleration).max(axis=2)),
+                np.cbrt((pk["jerk"] / lim.jerk).max(axis=2)),
+            ]
+        )
+        return r, self._position_excess(pk)
+
     def to_intervals(self, x: ArrayLike) -> FloatArray:
         """The intervals dt (m,) [s] a solution x stands for (scaled in ``"scaled"`` mode)."""
         return self.evaluate(np.asarray(x, dtype=float)[None, :]).dt[0]

@@ -55,6 +55,8 @@ _KNOT_RTOL = 1e-9
 _RESIDUAL_RTOL = 1e-9
 # Rounding of a Horner evaluation on [0, 1], relative to the sum of |coefficients|.
 _EVAL_NOISE = 16.0 * np.finfo(float).eps
+# Segments (joints x intervals x candidates) per chunk of a batch: keeps temporaries small.
+_CHUNK_SEGMENTS = 4096
 _NEWTON_MAX_ITER = 80
 
 
@@ -338,17 +340,62 @@ def _boundary_arrays(
 # Hermite-form solve (fast path), batched over candidates and joints
 # --------------------------------------------------------------------------------------------
 
-
-def _clip01(x: FloatArray) -> FloatArray:
-    """Clip to [0, 1]; NaN goes to 1 and -inf to 0 (roots that do not exist)."""
-    return np.fmax(np.fmin(x, 1.0), 0.0)
+# Quintic system entries at interior knot k from the features
+# [g_{k-1}, g_{k-1}^2, g_{k-1}^3, g_k, g_k^2, g_k^3], g = 1 / dt of the segments left and right
+# of the knot. Unknowns are interleaved (v_k, a_k); row v_k is the jump of the snap at knot k
+# and row a_k the jump of the jerk (C4 and C3 continuity). The matrix is the Hessian of the
+# integral of jerk^2 over the Hermite-quintic parameters, hence symmetric positive definite:
+#   v_k: 168 g3[k-1] v[k-1] + 24 g2[k-1] a[k-1] + 192 (g3[k-1] + g3[k]) v[k]
+#        + 36 (g2[k] - g2[k-1]) a[k] + 168 g3[k] v[k+1] - 24 g2[k] a[k+1]
+#        = 360 (g^4 D)[k-1] + 360 (g^4 D)[k]
+#   a_k: -24 g2[k-1] v[k-1] - 3 g[k-1] a[k-1] + 36 (g2[k] - g2[k-1]) v[k]
+#        + 9 (g[k-1] + g[k]) a[k] + 24 g2[k] v[k+1] - 3 g[k] a[k+1]
+#        = 60 (g^3 D)[k] - 60 (g^3 D)[k-1]
+# with D the position step of a segment. Output columns, as (band row, unknown) pairs of the
+# upper band: diagonal (v, a), offset 1 (A[a_{k-1}, v_k], A[v_k, a_k]), offset 2
+# (A[v_{k-1}, v_k], A[a_{k-1}, a_k]), offset 3 (0, A[v_{k-1}, a_k]).
+_QUINTIC_BAND = np.array(
+    [
+        # gl, g2l, g3l,  gr, g2r, g3r
+        [0.0, 0.0, 192.0, 0.0, 0.0, 192.0],
+        [9.0, 0.0, 0.0, 9.0, 0.0, 0.0],
+        [0.0, 24.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, -36.0, 0.0, 0.0, 36.0, 0.0],
+        [0.0, 0.0, 168.0, 0.0, 0.0, 0.0],
+        [-3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, -24.0, 0.0, 0.0, 0.0, 0.0],
+    ]
+).T
+# Segment power coefficients d_0..d_p in tau = (t - t_i) / dt_i from the Hermite data
+# [q_i, D_i, dt v_i, dt^2 a_i, dt v_{i+1}, dt^2 a_{i+1}] (quintic) or [q_i, D_i, dt v_i,
+# dt v_{i+1}] (cubic).
+_QUINTIC_HERMITE = np.array(
+    [
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
+        [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
+        [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
+        [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
+        [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
+    ]
+)
+_CUBIC_HERMITE = np.array(
+    [
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 3.0, -2.0],
+        [0.0, 1.0, -2.0, 1.0],
+        [0.0, 0.0, -1.0, 1.0],
+    ]
+)
+_RANGE = np.arange(8, dtype=float)
 
 
 class _Hermite:
-    """Knot derivatives of the interpolating spline for a batch of interval vectors.
+    """Segment polynomials of the interpolating spline for a batch of interval vectors.
 
-    Layout is joint-major: every per-segment array is (n_joints, B, m), so one LAPACK call
-    with the joints as right-hand sides solves all candidates.
+    Layout is joint-major: per-segment arrays are (n_joints, B, m), so one LAPACK call with
+    the joints as right-hand sides solves every candidate of the batch at once.
     """
 
     def __init__(
@@ -364,37 +411,31 @@ class _Hermite:
         self.m = q.shape[0] - 1
         self.n = q.shape[1]
         qt = np.ascontiguousarray(q.T)  # (n, m + 1)
-        self.q_left = qt[:, None, :-1]  # (n, 1, m)
+        self.q_left = qt[:, None, :-1, None]  # (n, 1, m, 1)
         self.delta = (qt[:, 1:] - qt[:, :-1])[:, None, :]  # (n, 1, m)
-        self.v0 = v0[:, None, None]
-        self.v1 = v1[:, None, None]
-        self.a0 = a0[:, None, None]
-        self.a1 = a1[:, None, None]
+        ends = (v0, a0, v1, a1) if degree == 5 else (v0, v1)
+        self.knot_start = np.stack(ends[: len(ends) // 2], axis=-1)[:, None, :]  # (n, 1, c)
+        self.knot_end = np.stack(ends[len(ends) // 2 :], axis=-1)[:, None, :]
+        self.zero_ends = not any(np.any(e) for e in ends)
+        self.v0, self.a0, self.v1, self.a1 = (e[:, None] for e in (v0, a0, v1, a1))  # (n, 1)
 
-    # -- cubic: tridiagonal system in the interior knot velocities -----------------------
-
-    def _cubic_velocities(self, g: FloatArray, batched: bool) -> FloatArray:
-        """Knot velocities (n, B, m + 1) [rad/s] of the cubic spline (C2 at the knots)."""
-        bsz, m = g.shape
-        v = np.empty((self.n, bsz, m + 1))
-        v[:, :, :1] = self.v0
-        v[:, :, m:] = self.v1
-        if m == 1:
-            return v
-        # Row k (1..m-1), from a continuous acceleration at knot k:
-        # g[k-1] v[k-1] + 2 (g[k-1] + g[k]) v[k] + g[k] v[k+1] = 3 (g[k-1]^2 D[k-1] + g[k]^2 D[k])
-        g2d = g * g * self.delta  # (n, B, m)
-        rhs = 3.0 * (g2d[:, :, :-1] + g2d[:, :, 1:])  # (n, B, m-1)
-        rhs[:, :, 0] -= g[:, 0] * self.v0[:, :, 0]
-        rhs[:, :, -1] -= g[:, -1] * self.v1[:, :, 0]
-        diag = 2.0 * (g[:, :-1] + g[:, 1:])  # (B, m-1)
-        off = g[:, 1:].copy()  # coupling of knot k and k+1 is g[k]; none across candidates
-        off[:, -1] = 0.0
-        diag = diag.ravel()
+    def _cubic_knots(self, g: FloatArray, batched: bool) -> FloatArray:
+        """Interior knot velocities (n, B, m - 1) [rad/s] (C2 at the knots)."""
+        n, (bsz, m) = self.n, g.shape
+        # Row k, from a continuous acceleration at knot k:
+        # g[k-1] v[k-1] + 2 (g[k-1] + g[k]) v[k] + g[k] v[k+1] = 3 (g^2 D)[k-1] + 3 (g^2 D)[k]
+        g2d = (g * g) * self.delta  # (n, B, m)
+        rhs = 3.0 * (g2d[:, :, :-1] + g2d[:, :, 1:])
+        if not self.zero_ends:
+            rhs[:, :, 0] -= g[:, 0] * self.v0
+            rhs[:, :, -1] -= g[:, -1] * self.v1
+        diag = 2.0 * (g[:, :-1] + g[:, 1:]).ravel()
+        off = g[:, 1:].copy()
+        off[:, -1] = 0.0  # no coupling across candidates
+        b = rhs.reshape(n, -1).T
         # Strictly diagonally dominant (factor 2): LDL^T without pivoting is stable and the
         # Jacobi-scaled matrix has condition number <= 3 whatever the intervals.
-        b = rhs.reshape(self.n, -1).T
-        if diag.size == 1:  # one unknown (f2py refuses the empty off-diagonal)
+        if diag.size == 1:  # f2py refuses the empty off-diagonal
             x, info = b / diag[0], 0
         else:
             _, _, x, info = lapack.dptsv(
@@ -402,80 +443,45 @@ class _Hermite:
             )
         if info != 0:
             raise SplineError(f"cubic spline system could not be solved (LAPACK info {info})")
-        v[:, :, 1:m] = x.T.reshape(self.n, bsz, m - 1)
-        return v
+        return x.T.reshape(n, bsz, m - 1, 1)
 
-    # -- quintic: bandwidth-3 SPD system in the interior knot velocities and accelerations
-
-    def _quintic_derivatives(
-        self, g: FloatArray, batched: bool
-    ) -> tuple[FloatArray, FloatArray]:
-        """Knot velocities and accelerations (n, B, m + 1) of the quintic spline (C4)."""
-        bsz, m = g.shape
-        n = self.n
-        v = np.empty((n, bsz, m + 1))
-        a = np.empty((n, bsz, m + 1))
-        v[:, :, :1] = self.v0
-        v[:, :, m:] = self.v1
-        a[:, :, :1] = self.a0
-        a[:, :, m:] = self.a1
-        if m == 1:
-            return v, a
+    def _quintic_knots(self, g: FloatArray, batched: bool) -> FloatArray:
+        """Interior knot velocities and accelerations (n, B, m - 1, 2) (C4 at the knots)."""
+        n, (bsz, m) = self.n, g.shape
         g2 = g * g
         g3 = g2 * g
-        gl, gr = g[:, :-1], g[:, 1:]  # segment left / right of interior knot k: (B, m-1)
-        g2l, g2r = g2[:, :-1], g2[:, 1:]
-        g3l, g3r = g3[:, :-1], g3[:, 1:]
-        # Unknowns per knot k = 1..m-1, interleaved (v_k, a_k). Row v_k is the jump of the
-        # snap at knot k, row a_k the jump of the jerk (C4 and C3 continuity); the matrix is
-        # the Hessian of the integral of jerk^2 over the Hermite-quintic parameters (SPD):
-        #   v_k row: 168 g3[k-1] v[k-1] + 24 g2[k-1] a[k-1] + 192 (g3[k-1] + g3[k]) v[k]
-        #            + 36 (g2[k] - g2[k-1]) a[k] + 168 g3[k] v[k+1] - 24 g2[k] a[k+1]
-        #            = 360 (g^4 D)[k-1] + 360 (g^4 D)[k]
-        #   a_k row: -24 g2[k-1] v[k-1] - 3 g[k-1] a[k-1] + 36 (g2[k] - g2[k-1]) v[k]
-        #            + 9 (g[k-1] + g[k]) a[k] + 24 g2[k] v[k+1] - 3 g[k] a[k+1]
-        #            = 60 (g^3 D)[k] - 60 (g^3 D)[k-1]
-        diag_v = 192.0 * (g3l + g3r)
-        diag_a = 9.0 * (gl + gr)
-        wv = 1.0 / np.sqrt(diag_v)  # Jacobi scaling: unit diagonal
-        wa = 1.0 / np.sqrt(diag_a)
-        wv_prev = np.empty_like(wv)
-        wa_prev = np.empty_like(wa)
-        wv_prev[:, 1:] = wv[:, :-1]
-        wa_prev[:, 1:] = wa[:, :-1]
-        wv_prev[:, 0] = 0.0  # no coupling to the previous candidate's unknowns
-        wa_prev[:, 0] = 0.0
-        # Upper band storage for dpbsv (kd = 3): ab[3 - d, j] = A[j - d, j].
-        ab = np.zeros((4, bsz, m - 1, 2))
+        feats = np.stack((g[:, :-1], g2[:, :-1], g3[:, :-1], g[:, 1:], g2[:, 1:], g3[:, 1:]), -1)
+        band = (feats.reshape(-1, 6) @ _QUINTIC_BAND).reshape(bsz, m - 1, 4, 2)
+        band = band.transpose(2, 0, 1, 3)  # (4: diag, off1, off2, off3; B; m-1; 2: v, a)
+        band[1:, :, 0, 0] = 0.0  # knot 1 couples to the boundary (moved to the rhs), and the
+        band[2:, :, 0, 1] = 0.0  # stacked band must not couple to the previous candidate
+        band = band.reshape(4, -1)
+        w = 1.0 / np.sqrt(band[0])  # Jacobi scaling to a unit diagonal
+        ab = np.empty((4, w.size))
         ab[3] = 1.0
-        ab[2, :, :, 0] = 24.0 * g2l * wa_prev * wv  # A[a_{k-1}, v_k]
-        ab[2, :, :, 1] = 36.0 * (g2r - g2l) * wv * wa  # A[v_k, a_k]
-        ab[1, :, :, 0] = 168.0 * g3l * wv_prev * wv  # A[v_{k-1}, v_k]
-        ab[1, :, :, 1] = -3.0 * gl * wa_prev * wa  # A[a_{k-1}, a_k]
-        ab[0, :, :, 1] = -24.0 * g2l * wv_prev * wa  # A[v_{k-1}, a_k]
+        ab[:3, :3] = 0.0
+        ab[2, 1:] = band[1, 1:] * w[1:] * w[:-1]
+        ab[1, 2:] = band[2, 2:] * w[2:] * w[:-2]
+        ab[0, 3:] = band[3, 3:] * w[3:] * w[:-3]
         g3d = g3 * self.delta  # (n, B, m)
-        g4d = g3d * g
-        rhs = np.empty((n, bsz, m - 1, 2))
-        rhs[..., 0] = 360.0 * (g4d[:, :, :-1] + g4d[:, :, 1:])
-        rhs[..., 1] = 60.0 * (g3d[:, :, 1:] - g3d[:, :, :-1])
-        # Known boundary derivatives move to the right-hand side.
-        v0, a0, v1, a1 = self.v0[:, :, 0], self.a0[:, :, 0], self.v1[:, :, 0], self.a1[:, :, 0]
-        rhs[:, :, 0, 0] -= 168.0 * g3[:, 0] * v0 + 24.0 * g2[:, 0] * a0
-        rhs[:, :, 0, 1] -= -24.0 * g2[:, 0] * v0 - 3.0 * g[:, 0] * a0
-        rhs[:, :, -1, 0] -= 168.0 * g3[:, -1] * v1 - 24.0 * g2[:, -1] * a1
-        rhs[:, :, -1, 1] -= 24.0 * g2[:, -1] * v1 - 3.0 * g[:, -1] * a1
-        w = np.stack((wv, wa), axis=-1)  # (B, m-1, 2)
+        seg = np.stack((g3d * g, g3d), axis=-1)  # (n, B, m, 2): g^4 D, g^3 D
+        rhs = seg[:, :, :-1] * np.array([360.0, -60.0]) + seg[:, :, 1:] * np.array([360.0, 60.0])
+        if not self.zero_ends:  # known boundary derivatives move to the right-hand side
+            v0, a0, v1, a1 = self.v0, self.a0, self.v1, self.a1
+            rhs[:, :, 0, 0] -= 168.0 * g3[:, 0] * v0 + 24.0 * g2[:, 0] * a0
+            rhs[:, :, 0, 1] -= -24.0 * g2[:, 0] * v0 - 3.0 * g[:, 0] * a0
+            rhs[:, :, -1, 0] -= 168.0 * g3[:, -1] * v1 - 24.0 * g2[:, -1] * a1
+            rhs[:, :, -1, 1] -= 24.0 * g2[:, -1] * v1 - 3.0 * g[:, -1] * a1
+        rhs = rhs.reshape(n, -1)
         rhs *= w
-        factor, x, info = lapack.dpbsv(
-            ab.reshape(4, -1), rhs.reshape(n, -1).T, lower=0, overwrite_ab=1, overwrite_b=1
-        )
+        factor, x, info = lapack.dpbsv(ab, rhs.T, lower=0, overwrite_ab=1, overwrite_b=1)
         if info != 0:
             raise SplineError(
                 "ill-conditioned intervals: the quintic spline system is numerically "
                 f"singular (LAPACK info {info}); make the intervals less disparate"
             )
-        pivots = factor[3].reshape(bsz, -1) ** 2
-        estimate = 1.0 / pivots.min(axis=1)
+        # Cholesky pivots of the unit-diagonal matrix: 1 / min pivot bounds cond_2 from below.
+        estimate = 1.0 / (factor[3] * factor[3]).reshape(bsz, -1).min(axis=1)
         if not (estimate <= _PIVOT_LIMIT).all():
             bad = ~(estimate <= _PIVOT_LIMIT)
             raise SplineError(
@@ -483,41 +489,39 @@ class _Hermite:
                 f"condition number above {_PIVOT_LIMIT:g} (worst {np.nanmax(estimate):.3g}); "
                 "make the intervals less disparate" + _bad_rows_message(bad, batched)
             )
-        x = x.T.reshape(n, bsz, m - 1, 2) * w
-        v[:, :, 1:m] = x[..., 0]
-        a[:, :, 1:m] = x[..., 1]
-        return v, a
+        x = x.T * w
+        return x.reshape(n, bsz, m - 1, 2)
 
-    def coefficients(self, dt: FloatArray, batched: bool) -> tuple[list[FloatArray], FloatArray]:
-        """Per-segment power coefficients in the normalized variable ``tau = (t - t_i) / dt_i``.
+    def coefficients(self, dt: FloatArray, batched: bool) -> FloatArray:
+        """Per-segment power coefficients in ``tau = (t - t_i) / dt_i`` for dt (B, m).
 
         Returns:
-            ``d`` (list of p + 1 arrays (n, B, m)) with ``q(t_i + tau dt_i) = sum_k d_k tau^k``,
-            and ``g = 1 / dt`` (B, m) [1/s].
+            (n, B, m, p + 1) with ``q(t_i + tau dt_i) = sum_k d_k tau^k``.
         """
-        g = 1.0 / dt
-        h = dt[None]
-        q0, delta = self.q_left, self.delta
-        if self.degree == 3:
-            v = self._cubic_velocities(g, batched)
-            vl = v[:, :, :-1] * h
-            vr = v[:, :, 1:] * h
-            d2 = 3.0 * delta - 2.0 * vl - vr
-            d3 = vl + vr - 2.0 * delta
-            d = [np.broadcast_to(q0, vl.shape), vl, d2, d3]
-            return d, g
-        v, a = self._quintic_derivatives(g, batched)
-        vl = v[:, :, :-1] * h
-        vr = v[:, :, 1:] * h
-        h2 = h * h
-        al = a[:, :, :-1] * h2
-        ar = a[:, :, 1:] * h2
-        # Quintic Hermite segment through (q, v, a) at both ends, in tau.
-        d3 = 10.0 * delta - 6.0 * vl - 4.0 * vr - 1.5 * al + 0.5 * ar
-        d4 = -15.0 * delta + 8.0 * vl + 7.0 * vr + 1.5 * al - ar
-        d5 = 6.0 * delta - 3.0 * (vl + vr) - 0.5 * (al - ar)
-        d = [np.broadcast_to(q0, vl.shape), vl, 0.5 * al, d3, d4, d5]
-        return d, g
+        n, m, p = self.n, self.m, self.degree
+        bsz = dt.shape[0]
+        c = 2 if p == 5 else 1  # knot derivatives per knot
+        knots = np.empty((n, bsz, m + 1, c))
+        knots[:, :, 0] = self.knot_start
+        knots[:, :, m] = self.knot_end
+        if m > 1:
+            g = 1.0 / dt
+            knots[:, :, 1:m] = self._quintic_knots(g, batched) if p == 5 else self._cubic_knots(
+                g, batched
+            )
+        hs = dt[:, :, None] if c == 1 else np.stack((dt, dt * dt), axis=-1)  # (B, m, c)
+        shape = (n, bsz, m, 1)
+        feats = np.concatenate(
+            (
+                np.broadcast_to(self.q_left, shape),
+                np.broadcast_to(self.delta[..., None], shape),
+                knots[:, :, :-1] * hs,
+                knots[:, :, 1:] * hs,
+            ),
+            axis=-1,
+        )
+        table = _QUINTIC_HERMITE if p == 5 else _CUBIC_HERMITE
+        return (feats.reshape(-1, 2 + 2 * c) @ table).reshape(n, bsz, m, p + 1)
 
 
 # --------------------------------------------------------------------------------------------
@@ -525,206 +529,212 @@ class _Hermite:
 # --------------------------------------------------------------------------------------------
 
 
-def _horner(coef: tuple[FloatArray, ...], x: FloatArray) -> FloatArray:
-    """Evaluate ``sum_k coef[k] x^k``; coefficients broadcast against x."""
-    out = coef[-1] * x
-    out += coef[-2]
-    for c in coef[-3::-1]:
+def _clip01(x: FloatArray) -> FloatArray:
+    """Clip to [0, 1]; NaN goes to 1 and -inf to 0 (roots that do not exist)."""
+    return np.fmax(np.fmin(x, 1.0), 0.0)
+
+
+def _horner(c: FloatArray, x: FloatArray) -> FloatArray:
+    """Row-wise polynomial values: ``sum_k c[r, k] x[r, ...]^k`` for c (R, d + 1), x (R, P)."""
+    deg = c.shape[1] - 1
+    out = c[:, deg : deg + 1] * x
+    out += c[:, deg - 1 : deg]
+    for k in range(deg - 2, -1, -1):
         out *= x
-        out += c
+        out += c[:, k : k + 1]
     return out
+
+
+def _value_and_slope(c: FloatArray, dc: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """f(x) and f'(x) per row for coefficient rows c (R, d + 1), dc (R, d) and x (R,)."""
+    if x.size > 256:  # long arrays: Horner streams columns, cheaper than powers
+        return _horner(c, x[:, None])[:, 0], _horner(dc, x[:, None])[:, 0]
+    powers = x[:, None] ** _RANGE[: c.shape[1]]  # short arrays: fewer numpy calls
+    return _vecdot(powers, c), _vecdot(powers[:, :-1], dc)
+
+
+def _vecdot(a: FloatArray, b: FloatArray) -> FloatArray:
+    return np.einsum("ij,ij->i", a, b)
+
+
+if hasattr(np, "vecdot"):  # numpy >= 2.0
+    _vecdot = np.vecdot  # type: ignore[assignment]  # noqa: F811
 
 
 def _newton(
-    coef: tuple[FloatArray, ...],
-    dcoef: tuple[FloatArray, ...],
-    second: tuple[FloatArray, ...],
-    lo: FloatArray,
-    hi: FloatArray,
-    flo: FloatArray,
-    fhi: FloatArray,
+    c: FloatArray, lo: FloatArray, hi: FloatArray, flo: FloatArray, fhi: FloatArray
 ) -> FloatArray:
-    """Root of a polynomial f that is monotone and of one convexity on each bracket [lo, hi].
+    """Root of the polynomial with coefficient rows c on brackets [lo, hi] with a sign change.
 
-    Started from the Fourier end point (where f and f'' share a sign), Newton's iterates stay
-    in the bracket and converge monotonically; they are clipped to it against rounding. The
-    root is wanted for the value of the antiderivative F there (a peak of F), so an entry
-    stops once the Newton estimate of the remaining change of F, ``|f * step|``, is below
-    1e-15 of F's variation over the bracket: simple roots need a few iterations, and
-    near-multiple roots (where F is flat) stop long before the root itself is resolved.
-    After a few full-array iterations only the unfinished entries go on.
+    On each bracket f is monotone and of one convexity. The start is the chord point; its
+    Newton step lands on the Fourier side of the root (the tangent of a convex function lies
+    below it), or beyond the bracket and is clipped to the bracket end, which is on that side
+    too; from there Newton's iterates stay in the bracket and converge monotonically. The root
+    is wanted for the value of the antiderivative F there (a peak of F), so an entry stops
+    once the Newton estimate of the remaining change of F, ``|f * step|``, is below 1e-15 of
+    F's variation over the bracket: simple roots need a few iterations, near-multiple roots
+    (where F is flat) stop before the root itself is resolved. Unfinished entries go on alone.
     """
-    mid = 0.5 * (lo + hi)
-    x = np.where(flo * _horner(second, mid) > 0.0, lo, hi)
-    tol = 1e-15 * np.maximum(np.abs(flo), np.abs(fhi)) * (hi - lo)
-    out = x
-    where = None  # indices into out of the entries still iterating (None: all)
+    dc = c[:, 1:] * _RANGE[1 : c.shape[1]]
+    width = hi - lo
+    x = lo - flo * width / (fhi - flo)
+    tol = 1e-15 * np.fmax(np.abs(flo), np.abs(fhi)) * width
+    result = x
+    active: NDArray[np.intp] | None = None
     for it in range(_NEWTON_MAX_ITER):
-        f = _horner(coef, x)
-        step = f / _horner(dcoef, x)
+        f, slope = _value_and_slope(c, dc, x)
+        step = f / slope
         x = np.fmin(np.fmax(x - step, lo), hi)
+        if it < 2:
+            continue
         done = np.abs(f * step) <= tol
-        if where is None:
-            out = x
+        if active is None:
+            result = x
         else:
-            out[where] = x
+            result[active] = x
         if done.all():
             break
-        if it >= 3:
-            keep = np.flatnonzero(~done)
-            if keep.size < 0.5 * done.size:
-                where = keep if where is None else where[keep]
-                x, lo, hi, tol = x[keep], lo[keep], hi[keep], tol[keep]
-                coef = tuple(c[keep] for c in coef)
-                dcoef = tuple(c[keep] for c in dcoef)
-    return out
+        keep = np.flatnonzero(~done)
+        if keep.size <= done.size // 2:
+            active = keep if active is None else active[keep]
+            x, lo, hi, tol, c, dc = x[keep], lo[keep], hi[keep], tol[keep], c[keep], dc[keep]
+    return result
 
 
-def _scatter_extreme(
-    values: FloatArray, groups: FloatArray, size: int, fill: FloatArray, ufunc: np.ufunc
-) -> FloatArray:
-    out = fill.copy()
-    if values.size:
-        ufunc.at(out, groups, values)
-    return out
-
-
-def _cubic_peaks(d: list[FloatArray], g: FloatArray) -> tuple[FloatArray, ...]:
-    """Exact extremes of cubic segments. d: 4 arrays (n, B, m); g: (B, m) [1/s]."""
-    d0, d1, d2, d3 = d
-    # Jerk is constant per segment; acceleration linear (extremes at the ends).
-    jerk = np.abs(6.0 * d3) * (g * g * g)
+def _cubic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
+    """Extremes of cubic segments, normalized units; cp (R, 4), rows grouped by ``groups``."""
+    d0, d1, d2, d3 = cp[:, 0], cp[:, 1], cp[:, 2], cp[:, 3]
+    jerk = np.abs(6.0 * d3)  # constant per segment
     a_start = 2.0 * d2
-    acc = np.maximum(np.abs(a_start), np.abs(a_start + 6.0 * d3)) * (g * g)
-    # Velocity is quadratic: ends and the vertex tau = -d2 / (3 d3).
-    v_end = d1 + 2.0 * d2 + 3.0 * d3
-    tau = _clip01(-d2 / (3.0 * d3))
-    v_mid = d1 + tau * (2.0 * d2 + 3.0 * d3 * tau)
-    vel = np.maximum(np.maximum(np.abs(d1), np.abs(v_end)), np.abs(v_mid)) * g
-    # Position: ends and the real roots of the velocity (stable quadratic formula).
-    c2, c1, c0 = 3.0 * d3, 2.0 * d2, d1
-    sq = np.sqrt(c1 * c1 - 4.0 * c2 * c0)
+    acc = np.fmax(np.abs(a_start), np.abs(a_start + 6.0 * d3))  # linear: the ends
+    # Velocity is quadratic: the ends and the vertex tau = -d2 / (3 d3).
+    c2 = 3.0 * d3
+    c1 = 2.0 * d2
+    tau = _clip01(-d2 / c2)
+    v_end = d1 + c1 + c2
+    v_mid = d1 + tau * (c1 + c2 * tau)
+    vel = np.fmax(np.fmax(np.abs(d1), np.abs(v_end)), np.abs(v_mid))
+    # Position: the ends and the real roots of the velocity (stable quadratic formula).
+    sq = np.sqrt(c1 * c1 - 4.0 * c2 * d1)
     big = -0.5 * (c1 + np.copysign(sq, c1))
-    r = np.stack((_clip01(big / c2), _clip01(c0 / big), np.ones_like(big)), axis=-1)
-    pos = _horner((d0[..., None], d1[..., None], d2[..., None], d3[..., None]), r)
-    pos = np.concatenate((d0[..., None], pos), axis=-1)
-    pmin = pos.min(axis=-1).min(axis=-1)
-    pmax = pos.max(axis=-1).max(axis=-1)
-    return pmin, pmax, vel.max(axis=-1), acc.max(axis=-1), jerk.max(axis=-1)
+    pts = np.empty((cp.shape[0], 4))
+    pts[:, 0] = 0.0
+    pts[:, 1] = 1.0
+    pts[:, 2] = _clip01(big / c2)
+    pts[:, 3] = _clip01(d1 / big)
+    pos = _horner(cp, pts)
+    rows = cp.shape[0] // groups
+    pos = pos.reshape(groups, rows * 4)
+    return pos.min(axis=1), pos.max(axis=1), vel, acc, jerk
 
 
-def _quintic_peaks(d: list[FloatArray], g: FloatArray) -> tuple[FloatArray, ...]:
-    """Exact extremes of quintic segments. d: 6 arrays (n, B, m); g: (B, m) [1/s]."""
-    n, bsz, m = d[1].shape
-    k_all = n * bsz * m
-    d0, d1, d2, d3, d4, d5 = (np.ascontiguousarray(np.broadcast_to(c, (n, bsz, m))).ravel() for c in d)
-    gk = np.broadcast_to(g, (n, bsz, m)).ravel()
-    col = (slice(None), None)
-    # Jerk J = j0 + j1 tau + j2 tau^2 (quadratic): ends and the snap root -j1 / (2 j2).
-    j0, j1, j2 = 6.0 * d3, 24.0 * d4, 60.0 * d5
-    ts = _clip01(-j1 / (2.0 * j2))
-    # Jerk roots (critical points of the acceleration), stable quadratic formula.
-    sq = np.sqrt(j1 * j1 - 4.0 * j2 * j0)
+def _quintic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
+    """Extremes of quintic segments, normalized units; cp (R, 6), rows grouped by ``groups``.
+
+    Returns position min and max per group, and |velocity|, |acceleration|, |jerk| maxima
+    per row (segment), all in the normalized variable tau.
+    """
+    n_rows = cp.shape[0]
+    cv = cp[:, 1:] * _RANGE[1:6]  # velocity coefficients (R, 5)
+    ca = cv[:, 1:] * _RANGE[1:5]  # acceleration (R, 4)
+    cj = ca[:, 1:] * _RANGE[1:4]  # jerk (R, 3)
+    j0, j1, j2 = cj[:, 0], cj[:, 1], cj[:, 2]
+    ts = _clip01(-0.5 * j1 / j2)  # snap root: jerk extreme, acceleration inflection
+    sq = np.sqrt(j1 * j1 - 4.0 * j2 * j0)  # jerk roots: acceleration extremes
     big = -0.5 * (j1 + np.copysign(sq, j1))
     r1 = _clip01(big / j2)
     r2 = _clip01(j0 / big)
     lo12 = np.fmin(r1, r2)
     hi12 = np.fmax(r1, r2)
-    s0 = np.fmin(lo12, ts)
     mid = np.fmax(lo12, ts)
-    s1 = np.fmin(mid, hi12)
-    s2 = np.fmax(mid, hi12)
-    # Breakpoints 0 <= s0 <= s1 <= s2 <= 1: on each piece the acceleration is monotone and of
-    # one convexity; they include every candidate for the jerk and acceleration extremes.
-    bp = np.empty((k_all, 5))
+    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1 (sorted snap and jerk roots): on each piece the
+    # acceleration is monotone and of one convexity, and every jerk and acceleration
+    # extreme is a breakpoint.
+    bp = np.empty((n_rows, 5))
     bp[:, 0] = 0.0
-    bp[:, 1] = s0
-    bp[:, 2] = s1
-    bp[:, 3] = s2
     bp[:, 4] = 1.0
-    jv = _horner((j0[col], j1[col], j2[col]), bp)
-    jerk = np.abs(jv).max(axis=1) * (gk * gk * gk)
-    acoef = (2.0 * d2, j0, 12.0 * d4, 20.0 * d5)  # acceleration = derivative of velocity
-    acol = tuple(c[col] for c in acoef)
-    av = _horner(acol, bp)
-    acc = np.abs(av).max(axis=1) * (gk * gk)
-    # Acceleration roots, one per piece with a sign change: velocity extremes. Values within
-    # the rounding of their evaluation count as zero: a rest-to-rest end gives A(1) ~ 1e-16
-    # instead of 0, whose spurious sign change would be a triple root that Newton crawls to.
-    noise = _EVAL_NOISE * (np.abs(acoef[0]) + np.abs(acoef[1]) + np.abs(acoef[2]) + np.abs(acoef[3]))
-    av = np.where(np.abs(av) <= noise[col], 0.0, av)
-    lo, hi = bp[:, :-1], bp[:, 1:]
-    roots = lo.copy()  # where there is no root, a copy of the piece's start (a breakpoint)
+    np.fmin(lo12, ts, out=bp[:, 1])
+    np.fmin(mid, hi12, out=bp[:, 2])
+    np.fmax(mid, hi12, out=bp[:, 3])
+    jerk = np.abs(_horner(cj, bp)).max(axis=1)
+    av = _horner(ca, bp)
+    acc = np.abs(av).max(axis=1)
+    # Acceleration roots, one per piece with a sign change: the velocity extremes. Values
+    # within the rounding of their evaluation count as zero: a rest-to-rest end gives
+    # A(1) ~ 1e-16 instead of 0, whose spurious sign change is a triple root.
+    noise = _EVAL_NOISE * np.abs(ca).sum(axis=1)
+    av[np.abs(av) <= noise[:, None]] = 0.0
+    roots = bp[:, :-1].copy()  # where a piece has no root: its start (a breakpoint)
     flat = np.flatnonzero(av[:, :-1] * av[:, 1:] < 0.0)
     if flat.size:
         seg = flat >> 2
-        coef = tuple(c[seg] for c in acoef)
-        dcoef = (coef[1], 2.0 * coef[2], 3.0 * coef[3])
-        second = (dcoef[1], 2.0 * dcoef[2])
         roots.ravel()[flat] = _newton(
-            coef, dcoef, second, lo.ravel()[flat], hi.ravel()[flat],
+            ca[seg], bp[:, :-1].ravel()[flat], bp[:, 1:].ravel()[flat],
             av[:, :-1].ravel()[flat], av[:, 1:].ravel()[flat],
         )
-    vcoef = (d1, 2.0 * d2, 3.0 * d3, 4.0 * d4, 5.0 * d5)
-    vcol = tuple(c[col] for c in vcoef)
-    # Merged breakpoints, already sorted: bp[0] <= root[0] <= bp[1] <= ... <= bp[4]. On each
+    # Merged breakpoints, sorted by construction (b0 <= root0 <= b1 <= ... <= b4): on each
     # piece the velocity is monotone (split at acceleration roots) and of one convexity
-    # (split at jerk roots).
-    bp9 = np.empty((k_all, 9))
+    # (split at jerk roots), and every velocity extreme is a breakpoint.
+    bp9 = np.empty((n_rows, 9))
     bp9[:, 0::2] = bp
     bp9[:, 1::2] = roots
-    vv = _horner(vcol, bp9)
-    vel = np.abs(vv).max(axis=1) * gk
-    noise = _EVAL_NOISE * (
-        np.abs(vcoef[0]) + np.abs(vcoef[1]) + np.abs(vcoef[2]) + np.abs(vcoef[3]) + np.abs(vcoef[4])
-    )
-    vv = np.where(np.abs(vv) <= noise[col], 0.0, vv)
-    # Velocity roots: position extremes.
-    groups_all = np.arange(k_all) // m  # (joint, candidate) of each segment
-    pcoef = (d0, d1, d2, d3, d4, d5)
-    pfill_min = np.minimum(d0, d0 + d1 + d2 + d3 + d4 + d5).reshape(n * bsz, m).min(axis=1)
-    pfill_max = np.maximum(d0, d0 + d1 + d2 + d3 + d4 + d5).reshape(n * bsz, m).max(axis=1)
+    vv = _horner(cv, bp9)
+    vel = np.abs(vv).max(axis=1)
+    # Velocity roots: the position extremes (plus the segment ends, the via points).
+    noise = _EVAL_NOISE * np.abs(cv).sum(axis=1)
+    vv[np.abs(vv) <= noise[:, None]] = 0.0
     flat = np.flatnonzero(vv[:, :-1] * vv[:, 1:] < 0.0)
-    # A velocity that is exactly zero at an interior breakpoint is a root the sign test
-    # above does not see (it only looks inside the pieces).
-    zero = np.flatnonzero(vv[:, 1:-1] == 0.0)
+    zero = np.flatnonzero(vv[:, 1:-1] == 0.0)  # roots exactly at an interior breakpoint
+    ends = np.empty((n_rows, 2))
+    ends[:, 0] = cp[:, 0]
+    ends[:, 1] = cp.sum(axis=1)
+    ends = ends.reshape(groups, -1)
+    pmin = ends.min(axis=1)
+    pmax = ends.max(axis=1)
     if flat.size or zero.size:
         seg = flat >> 3
-        coef = tuple(c[seg] for c in vcoef)
-        dcoef = tuple(c[seg] for c in acoef)
-        second = (dcoef[1], 2.0 * dcoef[2], 3.0 * dcoef[3])
         x = _newton(
-            coef, dcoef, second, bp9[:, :-1].ravel()[flat], bp9[:, 1:].ravel()[flat],
+            cv[seg], bp9[:, :-1].ravel()[flat], bp9[:, 1:].ravel()[flat],
             vv[:, :-1].ravel()[flat], vv[:, 1:].ravel()[flat],
         )
         if zero.size:
-            zseg = zero // 7
-            seg = np.concatenate((seg, zseg))
+            seg = np.concatenate((seg, zero // 7))
             x = np.concatenate((x, bp9[:, 1:-1].ravel()[zero]))
-        pv = _horner(tuple(c[seg] for c in pcoef), x)
-        grp = groups_all[seg]
-        pmin = _scatter_extreme(pv, grp, n * bsz, pfill_min, np.minimum)
-        pmax = _scatter_extreme(pv, grp, n * bsz, pfill_max, np.maximum)
-    else:
-        pmin, pmax = pfill_min, pfill_max
-    shape = (n, bsz, m)
-    return (
-        pmin.reshape(n, bsz),
-        pmax.reshape(n, bsz),
-        vel.reshape(shape).max(axis=-1),
-        acc.reshape(shape).max(axis=-1),
-        jerk.reshape(shape).max(axis=-1),
-    )
+        pv = _horner(cp[seg], x[:, None])[:, 0]
+        grp = seg // (n_rows // groups)
+        np.minimum.at(pmin, grp, pv)
+        np.maximum.at(pmax, grp, pv)
+    return pmin, pmax, vel, acc, jerk
 
 
-def _peaks_from_coefficients(d: list[FloatArray], g: FloatArray) -> tuple[FloatArray, ...]:
-    """Exact (position_min, position_max, |v|, |a|, |j|) maxima, each (n, B)."""
+def _peaks_from_coefficients(cp: FloatArray, dt: FloatArray) -> tuple[FloatArray, ...]:
+    """Exact extremes of every joint of every candidate.
+
+    Args:
+        cp: normalized segment coefficients (n, B, m, p + 1) (see ``_Hermite.coefficients``).
+        dt: interval durations (B, m) [s].
+
+    Returns:
+        position_min, position_max, |velocity|, |acceleration|, |jerk| maxima, each (n, B).
+    """
+    n, bsz, m, k = cp.shape
+    flat = cp.reshape(-1, k)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        out = _cubic_peaks(d, g) if len(d) == 4 else _quintic_peaks(d, g)
-    return out
+        kernel = _quintic_peaks if k == 6 else _cubic_peaks
+        pmin, pmax, vel, acc, jerk = kernel(flat, n * bsz)
+        g = 1.0 / dt
+        g2 = g * g
+        shape = (n, bsz, m)
+        vel = (vel.reshape(shape) * g).max(axis=-1)  # back to physical units
+        acc = (acc.reshape(shape) * g2).max(axis=-1)
+        jerk = (jerk.reshape(shape) * (g2 * g)).max(axis=-1)
+    return pmin.reshape(n, bsz), pmax.reshape(n, bsz), vel, acc, jerk
 
 
 def _finite_or_raise(arrays: tuple[FloatArray, ...], batched: bool) -> None:
+    total = sum(float(a.sum()) for a in arrays)
+    if np.isfinite(total):
+        return
     ok = np.isfinite(arrays[0])
     for arr in arrays[1:]:
         ok &= np.isfinite(arr)
@@ -762,6 +772,8 @@ class PeakEvaluator:
         v0, v1, a0, a1, rest = _boundary_arrays(boundary, self.q_via.shape[1], self.degree)
         self.rest_to_rest = rest
         self._hermite = _Hermite(self.q_via, self.degree, v0, v1, a0, a1)
+        # Candidates per chunk: temporaries stay cache-sized for long paths or big batches.
+        self._chunk = max(1, _CHUNK_SEGMENTS // (self._hermite.m * self._hermite.n))
 
     @property
     def n_intervals(self) -> int:
@@ -774,8 +786,20 @@ class PeakEvaluator:
         return self._hermite.n
 
     def _evaluate(self, dt: FloatArray, batched: bool) -> tuple[FloatArray, ...]:
-        d, g = self._hermite.coefficients(dt, batched)
-        out = _peaks_from_coefficients(d, g)
+        if dt.shape[0] <= self._chunk:
+            out = _peaks_from_coefficients(self._hermite.coefficients(dt, batched), dt)
+        else:
+            parts = []
+            for start in range(0, dt.shape[0], self._chunk):
+                part = dt[start : start + self._chunk]
+                try:
+                    cp = self._hermite.coefficients(part, batched)
+                except SplineError as exc:
+                    if batched:  # re-raise with row numbers of the whole batch
+                        self._hermite.coefficients(dt, batched)
+                    raise exc
+                parts.append(_peaks_from_coefficients(cp, part))
+            out = tuple(np.concatenate(p, axis=1) for p in zip(*parts, strict=True))
         _finite_or_raise(out, batched)
         return out
 
@@ -953,24 +977,25 @@ class JointSpline:
             )
         return self._curves[order](np.clip(x, 0.0, self.duration))
 
-    def _segment_coefficients(self) -> tuple[list[FloatArray], FloatArray]:
-        """Normalized power coefficients d_k (n, 1, m) per segment and g = 1/dt (1, m)."""
+    def _segment_coefficients(self) -> tuple[FloatArray, FloatArray]:
+        """Normalized power coefficients (n, 1, m, p + 1) per segment, and dt (1, m) [s].
+
+        ``d_k = q^(k)(t_i) dt_i^k / k!`` from the derivative curves (Eq. 10) at the left knots.
+        """
         t = self.via_times
         h = np.diff(t)
-        left = t[:-1]
-        d = []
+        cols = []
         fact = 1.0
         for k in range(self.degree + 1):
-            if k:
-                fact *= k
-            dk = self._curves[k](left) * (h[:, None] ** k / fact)  # (m, n)
-            d.append(np.ascontiguousarray(dk.T)[:, None, :])
-        return d, (1.0 / h)[None, :]
+            fact *= max(k, 1)
+            cols.append(self._curves[k](t[:-1]) * (h[:, None] ** k / fact))  # (m, n)
+        cp = np.stack(cols, axis=-1).transpose(1, 0, 2)[:, None]  # (n, 1, m, p + 1)
+        return np.ascontiguousarray(cp), h[None, :]
 
     def peaks(self) -> Peaks:
         """Exact extremes over [0, T] of position, |velocity|, |acceleration| and |jerk|."""
-        d, g = self._segment_coefficients()
-        out = _peaks_from_coefficients(d, g)
+        cp, dt = self._segment_coefficients()
+        out = _peaks_from_coefficients(cp, dt)
         _finite_or_raise(out, batched=False)
         return Peaks(*(o[:, 0] for o in out), rest_to_rest=self.rest_to_rest)
 

@@ -268,6 +268,9 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     assert np.abs(np.array(doc["hstraj"]["via_points"]) - q).max() <= VIA_TOL
     assert doc["joint_names"] == list(result.joint_names)
 
+    # rounding of positions of size |q| amplified by the shortest interval, per derivative
+    noise = 1e3 * np.finfo(float).eps * (1.0 + np.abs(q).max()) / dt.min() ** np.arange(4)
+
     # -- the exported samples, read back: the limits at every sample ...
     t, p, v, a, j = (
         exported.time, exported.position, exported.velocity, exported.acceleration, exported.jerk
@@ -280,9 +283,9 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     assert np.all(np.abs(a) <= lim.acceleration * one)
     assert np.all(np.abs(j) <= lim.jerk * one)
     # rest to rest at both ends
-    assert np.all(np.abs(v[[0, -1]]) <= 1e-8 * lim.velocity)
+    assert np.all(np.abs(v[[0, -1]]) <= 1e-8 * lim.velocity + noise[1])
     if degree == 5:
-        assert np.all(np.abs(a[[0, -1]]) <= 1e-8 * lim.acceleration)
+        assert np.all(np.abs(a[[0, -1]]) <= 1e-8 * lim.acceleration + noise[2])
     # ... and between samples: a function whose derivative is bounded by L changes by at most
     # L h over a step h, and the trapezoid rule integrates it within L h^2 / 4.
     h = np.diff(t)[:, None]
@@ -301,8 +304,6 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     # -- an independent rebuild from (via_times, via points): it is the exported trajectory ...
     ref = reference_spline(vt, q, degree)
     scale = {0: 1.0 + np.abs(q).max(), 1: lim.velocity, 2: lim.acceleration, 3: lim.jerk}
-    # rounding of positions of size |q| amplified by the shortest interval, per derivative
-    noise = 1e3 * np.finfo(float).eps * (1.0 + np.abs(q).max()) / dt.min() ** np.arange(4)
     for order, sampled in enumerate((p, v, a, j)):
         if degree == 3 and order == 3:
             # cubic jerk jumps at the via points; compare off the knots only
@@ -324,7 +325,9 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
         ratios[key] = np.maximum(np.abs(lo), np.abs(hi)) / limit
         assert np.all(ratios[key] <= one), (key, ratios[key])
         # the planner's own reported ratios agree with the reference
-        np.testing.assert_allclose(result.peak_ratio[key], ratios[key], rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(
+            result.peak_ratio[key], ratios[key], rtol=1e-6, atol=1e-9 + noise[order] / limit.min()
+        )
     pmin, pmax = exact_extremes(ref, vt, 0)
     excess = np.zeros(n_joints)
     if lim.position_lower is not None:

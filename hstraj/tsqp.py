@@ -1,0 +1,234 @@
+"""Time-scaled SQP: hstraj's fast local method for the timing problem (beside the paper's).
+
+The paper's SQP baseline (`hstraj.sqp` on ``min sum(dt) s.t. peaks <= limits``) starts from
+a guess ({2.0, ...}), differentiates the constraints one interval at a time and works with
+the peaks of the whole trajectory, whose maximiser jumps from one segment to another. Three
+changes make the same idea an order of magnitude cheaper:
+
+1. **A computed, feasible start.** The Eq. (14) lower bounds give the shape of the timing;
+   then each interval is stretched or shrunk by its own segment's tightest limit ratio
+   (a few fixed-point sweeps, `saturate`), and the whole is time-scaled onto the limits.
+2. **One constraint per segment, on a common scale.** Segment i's constraint is
+   ``r_i = max_j max(v_ij / V_j, sqrt(a_ij / A_j), cbrt(j_ij / J_j)) <= 1``: every term is
+   homogeneous of degree -1 under time scaling, so the constraints are nearly linear in
+   1/dt, and a segment's own peak moves smoothly with the intervals.
+3. **Batched derivatives.** The forward-difference Jacobian of all constraints is one batch
+   of ``m + 1`` candidates through `hstraj.spline.PeakEvaluator.peaks_batch`, not ``m + 1``
+   separate evaluations.
+
+The answer is time-scaled once more at the end, so it is feasible by construction (rest to
+rest). Being local, it finds the optimum of the basin its start lies in; `plan` can follow a
+harmony search with it (``polish=True``) for a global search with an exact finish.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import OptimizeResult, minimize
+
+from hstraj.errors import PlanningError
+from hstraj.harmony import History, Status
+from hstraj.problem import TimingProblem
+
+FloatArray = NDArray[np.float64]
+
+
+class _Budget(Exception):
+    """Raised inside SLSQP's callbacks to stop it (budget, stop_below or callback)."""
+
+    def __init__(self, status: Status, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+class _Tracker:
+    """Counts evaluations, keeps the best feasible timing and the history."""
+
+    def __init__(
+        self,
+        problem: TimingProblem,
+        max_evals: int | None,
+        stop_below: float | None,
+        callback: Callable[[OptimizeResult], object] | None,
+    ) -> None:
+        self.problem = problem
+        self.max_evals = max_evals
+        self.stop_below = stop_below
+        self.callback = callback
+        self.start = time.perf_counter()
+        self.nfev = 0
+        self.best_x: FloatArray | None = None
+        self.best_f = np.inf
+        self.h_evals: list[int] = []
+        self.h_best: list[float] = []
+        self.h_time: list[float] = []
+        self._cache: dict[bytes, FloatArray] = {}
+
+    def segment_ratios(self, dt: FloatArray) -> FloatArray:
+        """Per-segment ratios (B, m) and position excess (B,) of a batch, counted."""
+        if self.max_evals is not None and self.nfev + dt.shape[0] > self.max_evals:
+            raise _Budget(Status.MAX_EVALS, f"evaluation budget max_evals={self.max_evals} used up")
+        r, excess = self.problem.segment_ratios(dt)
+        self.nfev += dt.shape[0]
+        # Every evaluated candidate, time-scaled, is a feasible timing: keep the best.
+        s = r.max(axis=1) * (1.0 + 1e-10)
+        ok = excess <= 0.0
+        if np.any(ok):
+            totals = np.where(ok, dt.sum(axis=1) * np.where(s > 0, s, 1.0), np.inf)
+            k = int(np.argmin(totals))
+            if totals[k] < self.best_f:
+                self.best_f = float(totals[k])
+                self.best_x = dt[k] * (s[k] if s[k] > 0 else 1.0)
+                self.h_evals.append(self.nfev)
+                self.h_best.append(self.best_f)
+                self.h_time.append(time.perf_counter() - self.start)
+                if self.stop_below is not None and self.best_f < self.stop_below:
+                    raise _Budget(Status.STOP_BELOW, f"total time below stop_below={self.stop_below}")
+        if self.callback is not None and self.best_x is not None:
+            try:
+                self.callback(OptimizeResult(x=self.best_x, fun=self.best_f, nfev=self.nfev))
+            except StopIteration:
+                raise _Budget(Status.CALLBACK, "stopped by the callback") from None
+        for row, ri, ei in zip(dt, r, excess):
+            self._cache[row.tobytes()] = np.append(1.0 - ri, -ei)
+        if len(self._cache) > 4096:
+            self._cache.clear()
+        return r
+
+    def constraints(self, x: FloatArray) -> FloatArray:
+        key = x.tobytes()
+        if key not in self._cache:
+            self.segment_ratios(x[None, :])
+        return self._cache[key]
+
+    def jacobian(self, x: FloatArray) -> FloatArray:
+        m = x.shape[0]
+        h = 1e-7 * np.maximum(1.0, np.abs(x))
+        xs = np.vstack([x, x + np.diag(h)])
+        self.segment_ratios(xs)
+        g = np.stack([self._cache[row.tobytes()] for row in xs])
+        return np.asarray(((g[1:] - g[0]) / h[:, None]).T.reshape(-1, m))
+
+    def history(self) -> History:
+        return History(
+            evaluations=np.array(self.h_evals, dtype=np.int64),
+            best=np.array(self.h_best, dtype=float),
+            wall_time=np.array(self.h_time, dtype=float),
+        )
+
+
+def saturate(
+    segment_ratios: Callable[[FloatArray], FloatArray], dt: ArrayLike, *, sweeps: int = 8
+) -> FloatArray:
+    """Fixed-point sweeps: scale each interval by its own segment's tightest ratio.
+
+    ``dt_i <- dt_i * r_i`` makes every segment touch one of its limits if the segments were
+    independent; they are coupled through the spline, so a few damped sweeps are made and
+    the best time-scaled timing is kept.
+
+    Args:
+        segment_ratios: per-segment tightest ratio r (B, m) of a batch of intervals (B, m).
+        dt: start intervals (m,) [s].
+        sweeps: number of sweeps.
+
+    Returns:
+        Feasible intervals (m,) [s] (time-scaled).
+    """
+    x = np.asarray(dt, dtype=float).copy()
+    best = None
+    best_t = np.inf
+    for _ in range(sweeps):
+        r = segment_ratios(x[None, :])[0]
+        s = r.max()
+        if s > 0 and x.sum() * s < best_t:
+            best_t = x.sum() * s
+            best = x * s
+        if s <= 0:
+            break
+        # Damped update (square root): a full step overshoots where neighbours are coupled.
+        x = x * np.sqrt(np.where(r > 0, r, 1.0))
+    return best if best is not None else x
+
+
+def time_scaled_sqp(
+    problem: TimingProblem,
+    x0: ArrayLike | None = None,
+    *,
+    max_evals: int | None = 20_000,
+    stop_below: float | None = None,
+    callback: Callable[[OptimizeResult], object] | None = None,
+    max_iter: int = 200,
+    ftol: float = 1e-12,
+) -> OptimizeResult:
+    """Minimise the total time of a rest-to-rest timing problem by time-scaled SQP.
+
+    Args:
+        problem: the timing problem; its boundary must be rest to rest.
+        x0: start intervals (m,) [s]; None for the Eq. (14) shape, saturated and time-scaled.
+        max_evals: budget of candidate evaluations (a Jacobian costs m + 1).
+        stop_below: stop once a feasible total time below this is found [s].
+        callback: called with an `OptimizeResult` (x, fun, nfev) after every evaluation batch;
+            raising `StopIteration` stops the run.
+        max_iter: SLSQP iteration limit.
+        ftol: SLSQP's tolerance on the objective.
+
+    Returns:
+        `OptimizeResult` with x (the best feasible intervals found, time-scaled), fun (their
+        total time), success, status, message, nfev, nit, history, wall_time.
+    """
+    if problem.boundary is not None and not problem.boundary.is_rest:
+        raise PlanningError(
+            "time_scaled_sqp needs rest-to-rest boundaries; use method='sqp' for others"
+        )
+    tracker = _Tracker(problem, max_evals, stop_below, callback)
+    status, message, nit = Status.CONVERGED, "", 0
+    try:
+        start = (
+            problem.lower.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
+        )
+        if start.shape != (problem.n_vars,) or not np.all(np.isfinite(start) & (start > 0)):
+            raise PlanningError(f"x0 must hold {problem.n_vars} positive intervals [s]")
+        if x0 is None:
+            start = saturate(tracker.segment_ratios, start)
+        else:
+            tracker.segment_ratios(start[None, :])
+        start = np.clip(tracker.best_x if tracker.best_x is not None else start,
+                        problem.lower, problem.upper)
+        res = minimize(
+            lambda x: float(np.sum(x)),
+            start,
+            jac=lambda x: np.ones_like(x),
+            bounds=problem.bounds,
+            constraints=[{"type": "ineq", "fun": tracker.constraints, "jac": tracker.jacobian}],
+            method="SLSQP",
+            options={"maxiter": max_iter, "ftol": ftol},
+        )
+        nit = int(res.nit)
+        message = f"SLSQP: {res.message}"
+        status = Status.CONVERGED if res.success else Status.MAX_ITER
+        # SLSQP's last iterate, time-scaled, is a candidate too.
+        tracker.segment_ratios(np.asarray(res.x, dtype=float)[None, :])
+    except _Budget as stop:
+        status, message = stop.status, stop.message
+    if tracker.best_x is None:
+        return OptimizeResult(
+            x=problem.lower.copy(), fun=np.inf, success=False, status=Status.FAILED,
+            message=f"no feasible timing found ({message})", nfev=tracker.nfev, nit=nit,
+            history=tracker.history(), wall_time=time.perf_counter() - tracker.start,
+        )
+    return OptimizeResult(
+        x=tracker.best_x.copy(),
+        fun=tracker.best_f,
+        success=True,
+        status=status,
+        message=message,
+        nfev=tracker.nfev,
+        nit=nit,
+        history=tracker.history(),
+        wall_time=time.perf_counter() - tracker.start,
+    )
+

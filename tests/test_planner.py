@@ -1,0 +1,123 @@
+"""Tests of the planning API (hstraj.planner) on the QH165 case and on plain joint paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import make_interp_spline
+
+import hstraj
+from hstraj.errors import PlanningError
+from hstraj.limits import Boundary, Limits
+from hstraj.planner import METHODS, plan, plan_joints
+from hstraj.robot import load_robot
+
+
+@pytest.fixture(scope="module")
+def qh165():
+    case = hstraj.load_case(hstraj.bundled_case_path())
+    robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names)
+    return case, robot
+
+
+def _independent_peaks(result) -> np.ndarray:
+    """Peaks of scipy's clamped spline through the result's via points, densely sampled."""
+    t, q, k = result.via_times, result.joint_via_points, 5 if result.spline == "quintic" else 3
+    z = np.zeros(q.shape[1])
+    bc = ([(1, z)], [(1, z)]) if k == 3 else ([(1, z), (2, z)], [(1, z), (2, z)])
+    knots = np.concatenate([[t[0]] * (k + 1), t[1:-1], [t[-1]] * (k + 1)])
+    spl = make_interp_spline(t, q, k=k, t=knots, bc_type=bc)
+    ts = np.linspace(0.0, t[-1], 40001)
+    return np.array([np.abs(spl(ts, nu)).max(axis=0) for nu in (1, 2, 3)])
+
+
+@pytest.mark.parametrize("spline", ["quintic", "cubic"])
+def test_default_plan_of_the_case(qh165, spline: str) -> None:
+    case, robot = qh165
+    result = plan(case, spline=spline, seed=3, robot=robot, max_evals=3000)
+    ref = case.reference[f"{spline}_total_time"]
+    assert result.feasible
+    # Never faster than the best known optimum (up to its 6 printed digits), and close to it.
+    assert ref * (1 - 1e-5) <= result.total_time <= ref * 1.01
+    # Through every via point, to 1e-9 rad.
+    got = result.trajectory(result.via_times)
+    np.testing.assert_allclose(got, result.joint_via_points, atol=1e-9)
+    np.testing.assert_allclose(
+        result.joint_via_points, np.radians(case.reference["joint_via_points"]), atol=1e-5
+    )
+    # Within every limit by an independent dense check.
+    peaks = _independent_peaks(result)
+    lim = result.limits
+    for row, limit in zip(peaks, (lim.velocity, lim.acceleration, lim.jerk)):
+        assert np.all(row <= limit * (1 + 1e-9))
+    assert np.all(result.total_time >= result.lower_bounds.sum())
+    assert np.all(result.position_range[:, 0] >= lim.position_lower)
+    assert np.all(result.position_range[:, 1] <= lim.position_upper)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("limit_mode", ["scaled", "penalty"])
+def test_every_method_and_mode_gives_a_feasible_plan(qh165, method: str, limit_mode: str) -> None:
+    case, robot = qh165
+    result = plan(case, method=method, limit_mode=limit_mode, seed=7, max_evals=1500,
+                  robot=robot)
+    assert result.feasible, result.message
+    assert result.evaluations <= 1500 + 64
+    assert len(result.history.best) >= 1
+    assert np.all(np.diff(result.history.best) <= 0)
+    assert result.total_time <= 1.1 * case.reference["quintic_total_time"]
+
+
+def test_same_seed_same_plan(qh165) -> None:
+    case, robot = qh165
+    a = plan(case, method="nhs", seed=11, max_evals=800, robot=robot)
+    b = plan(case, method="nhs", seed=11, max_evals=800, robot=robot)
+    np.testing.assert_array_equal(a.intervals, b.intervals)
+    c = plan(case, method="nhs", seed=12, max_evals=800, robot=robot)
+    assert not np.array_equal(a.intervals, c.intervals)
+
+
+def test_stop_below_stops_early(qh165) -> None:
+    case, robot = qh165
+    result = plan(case, method="hs", seed=1, max_evals=20000, stop_below=7.5, robot=robot)
+    assert result.total_time < 7.5
+    assert result.evaluations < 20000
+
+
+def test_joint_space_plan_with_moving_boundaries() -> None:
+    q = np.array([[0.0, 0.0], [0.5, -0.2], [1.0, 0.3]])
+    lim = Limits([1.0, 1.0], [2.0, 2.0], [5.0, 5.0])
+    b = Boundary(np.array([0.1, 0.0]), np.array([0.0, -0.1]), np.zeros(2), np.zeros(2))
+    result = plan_joints(q, lim, boundary=b, method="nhs", seed=1, max_evals=2000)
+    assert result.limit_mode == "penalty"  # time scaling does not apply
+    assert result.feasible
+    np.testing.assert_allclose(result.trajectory([0.0], 1)[0], [0.1, 0.0], atol=1e-9)
+    np.testing.assert_allclose(result.trajectory([result.total_time], 1)[0], [0.0, -0.1],
+                               atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"method": "ga"}, "method"),
+        ({"spline": "septic"}, "spline"),
+        ({"max_evals": 0}, "max_evals"),
+        ({"stop_below": -1.0}, "stop_below"),
+        ({"limit_mode": "clip"}, "limit_mode"),
+    ],
+)
+def test_bad_planning_options(kwargs: dict, words: str) -> None:
+    q = np.array([[0.0], [1.0]])
+    with pytest.raises(PlanningError, match=words):
+        plan_joints(q, Limits([1.0], [1.0], [1.0]), **kwargs)
+
+
+def test_result_json_schema(qh165) -> None:
+    case, robot = qh165
+    d = plan(case, method="sqp", max_evals=2000, robot=robot).to_dict()
+    for key in ("case", "spline", "method", "seed", "total_time", "intervals", "via_times",
+                "joint_names", "joint_via_points", "peak_ratio", "position_range",
+                "evaluations", "optimizer_wall_time", "feasible"):
+        assert key in d
+    assert set(d["peak_ratio"]) == {"velocity", "acceleration", "jerk"}
+    assert abs(sum(d["intervals"]) - d["total_time"]) < 1e-12
