@@ -58,6 +58,10 @@ _EVAL_NOISE = 16.0 * np.finfo(float).eps
 # Segments (joints x intervals x candidates) per chunk of a batch: keeps temporaries small.
 _CHUNK_SEGMENTS = 4096
 _NEWTON_MAX_ITER = 80
+# Newton stops once its estimate of the remaining change of the peak value, before the last
+# step, is below this fraction of the value's variation over the bracket (after the step the
+# error is about the square of that for simple roots).
+_NEWTON_RTOL = 1e-12
 
 
 # --------------------------------------------------------------------------------------------
@@ -578,7 +582,7 @@ def _newton(
     dc = c[:, 1:] * _RANGE[1 : c.shape[1]]
     width = hi - lo
     x = lo - flo * width / (fhi - flo)
-    tol = 1e-15 * np.fmax(np.abs(flo), np.abs(fhi)) * width
+    tol = _NEWTON_RTOL * np.fmax(np.abs(flo), np.abs(fhi)) * width
     result = x
     active: NDArray[np.intp] | None = None
     for it in range(_NEWTON_MAX_ITER):
@@ -592,10 +596,11 @@ def _newton(
             result = x
         else:
             result[active] = x
-        if done.all():
+        left = done.size - np.count_nonzero(done)
+        if not left:
             break
-        keep = np.flatnonzero(~done)
-        if keep.size <= done.size // 2:
+        if left <= done.size // 2:
+            keep = np.flatnonzero(~done)
             active = keep if active is None else active[keep]
             x, lo, hi, tol, c, dc = x[keep], lo[keep], hi[keep], tol[keep], c[keep], dc[keep]
     return result

@@ -1,0 +1,119 @@
+"""Tests of the command line (hstraj.cli): every file it writes is read back and checked."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hstraj.case import bundled_case_path
+from hstraj.cli import main
+from hstraj.trajectory import read_csv, read_json
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("plan")
+    code = main(["plan", str(bundled_case_path()), "--max-evals", "1500", "--seed", "4",
+                 "--out", str(out), "--quiet", "--rate", "200"])
+    assert code == 0
+    return out, json.loads((out / "result.json").read_text())
+
+
+def test_plan_writes_every_file(planned: tuple[Path, dict]) -> None:
+    out, _ = planned
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["animation.html", "profiles.png", "profiles.svg", "result.json",
+                     "trajectory.csv", "trajectory.json"]
+
+
+def test_result_json_is_consistent(planned: tuple[Path, dict]) -> None:
+    _, res = planned
+    assert res["feasible"] is True
+    assert res["case"] == "qh165-spot-weld" and res["spline"] == "quintic"
+    assert res["method"] == "nhs" and res["seed"] == 4
+    assert abs(sum(res["intervals"]) - res["total_time"]) < 1e-12
+    np.testing.assert_allclose(np.diff(res["via_times"]), res["intervals"], rtol=1e-12)
+    assert len(res["joint_names"]) == 6 and len(res["joint_via_points"]) == 6
+    for key in ("velocity", "acceleration", "jerk"):
+        assert max(res["peak_ratio"][key]) <= 1 + 1e-9
+    assert res["evaluations"] <= 1500 + 64 and res["optimizer_wall_time"] > 0
+
+
+def test_csv_samples_reproduce_the_peaks(planned: tuple[Path, dict]) -> None:
+    out, res = planned
+    with (out / "trajectory.csv").open() as f:
+        header = next(csv.reader(f))
+    assert header[0] == "time" and header[1:5] == ["joint_1_pos", "joint_1_vel", "joint_1_acc",
+                                                   "joint_1_jerk"]
+    data = read_csv(out / "trajectory.csv").samples
+    t = data.time
+    assert t[0] == 0.0 and abs(t[-1] - res["total_time"]) < 1e-12
+    np.testing.assert_allclose(np.diff(t)[:-1], 1 / 200, rtol=1e-9)
+    lim = res["limits"]
+    for arr, key in ((data.velocity, "velocity"), (data.acceleration, "acceleration"),
+                     (data.jerk, "jerk")):
+        sampled = np.abs(arr).max(axis=0) / np.array(lim[key])
+        exact = np.array(res["peak_ratio"][key])
+        # Samples never exceed the exact peak and come within the sampling error of it.
+        assert np.all(sampled <= exact + 1e-12)
+        assert np.all(exact - sampled <= 0.02 * exact.max() + 1e-12)
+    # The velocity column is the derivative of the position column.
+    fd = np.gradient(data.position, t, axis=0)
+    np.testing.assert_allclose(fd[1:-2], data.velocity[1:-2], atol=2e-3)
+
+
+def test_json_matches_csv(planned: tuple[Path, dict]) -> None:
+    out, res = planned
+    j = read_json(out / "trajectory.json").samples
+    c = read_csv(out / "trajectory.csv").samples
+    np.testing.assert_array_equal(j.time, c.time)
+    np.testing.assert_array_equal(j.position, c.position)
+    raw = json.loads((out / "trajectory.json").read_text())
+    assert raw["joint_names"] == res["joint_names"]
+    p = raw["points"][-1]
+    assert set(p) >= {"positions", "velocities", "accelerations", "time_from_start"}
+    tfs = p["time_from_start"]
+    assert abs(tfs["sec"] + tfs["nanosec"] * 1e-9 - res["total_time"]) < 1e-9
+
+
+def test_demo_writes_both_degrees_and_comparison(tmp_path: Path) -> None:
+    code = main(["demo", "--out", str(tmp_path), "--max-evals", "600", "--quiet", "--no-html"])
+    assert code == 0
+    assert (tmp_path / "comparison.png").stat().st_size > 10_000
+    for spline in ("quintic", "cubic"):
+        res = json.loads((tmp_path / spline / "result.json").read_text())
+        assert res["spline"] == spline and res["feasible"]
+
+
+def test_ik_command_prints_the_via_points(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["ik", str(bundled_case_path())]) == 0
+    out = capsys.readouterr().out
+    assert "-20.556045" in out and "79.732623" in out
+
+
+def test_errors_are_one_line_without_traceback(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("name = 'x'\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "hstraj.cli", "plan", str(bad), "--out", str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hstraj: error:")
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_summary_is_printed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["plan", str(bundled_case_path()), "--max-evals", "300", "--out", str(tmp_path),
+                 "--no-html", "--no-plots", "--method", "sqp"])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "T = " in out and "intervals" in out and str(tmp_path) in out
