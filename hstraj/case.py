@@ -206,7 +206,7 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
         if len(set(joint_names)) != len(joint_names):
             raise p.error("lists a joint twice", "robot.joint_names")
         joint_names = tuple(joint_names)
-    n = p.n = len(joint_names) if joint_names is not None else None
+    p.n = len(joint_names) if joint_names is not None else None
 
     dh = None
     if "dh" in robot_tbl:
@@ -234,7 +234,9 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
         )
         if lower is not None and upper is not None and np.any(lower >= upper):
             bad = [int(i) for i in np.flatnonzero(lower >= upper)]
-            raise p.error(f"lower must be below upper; not so for joints {bad}", "robot.joint_limits")
+            raise p.error(
+                f"lower must be below upper; not so for joints {bad}", "robot.joint_limits"
+            )
 
     robot = RobotSpec(
         urdf=urdf,
@@ -327,7 +329,9 @@ def _via_points(
                 key,
             )
     if len(kinds) > 1:
-        raise p.error("mixes joint (q) and Cartesian (xyz, rpy) via points; use one kind", "via_points")
+        raise p.error(
+            "mixes joint (q) and Cartesian (xyz, rpy) via points; use one kind", "via_points"
+        )
     if kinds == {"q"}:
         rows = [p.joint_vector(v, "q", f"via_points[{i}].q", scale=ang, required=True)
                 for i, v in enumerate(pts)]
@@ -342,7 +346,10 @@ def _resolve_urdf(urdf: str, file: Path | None, p: _Parser) -> str:
         if not urdf[len(ERD_PREFIX):].strip():
             raise p.error("names no robot after 'example-robot-data:'", "robot.urdf")
         return urdf
-    given = Path(urdf).expanduser()
+    try:
+        given = Path(urdf).expanduser()
+    except RuntimeError:  # "~user/..." of a user without a home folder
+        raise p.error(f"cannot expand '~' in {urdf!r}: no such home folder", "robot.urdf") from None
     if given.is_absolute():
         candidates = [given]
     else:
@@ -351,8 +358,11 @@ def _resolve_urdf(urdf: str, file: Path | None, p: _Parser) -> str:
             candidates.append(file.resolve().parent / given)
         candidates += [Path.cwd() / given, DATA_DIR / given]
     for c in candidates:
-        if c.is_file():
-            return str(c.resolve())
+        try:
+            if c.is_file():
+                return str(c.resolve())
+        except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+            continue
     tried = ", ".join(str(c) for c in candidates)
     raise p.error(
         f"URDF file not found (tried {tried}); give a path relative to the case file or the "

@@ -12,7 +12,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, NoReturn, TextIO
 
 from hstraj._version import __version__
 from hstraj.errors import HstrajError, OutputError
@@ -70,9 +70,17 @@ def _add_planning_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``hstraj: error: ...``, exit status 2), like ours."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print the problem on one line and exit with status 2."""
+        self.exit(2, f"hstraj: error: {_one_line(message)} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``hstraj`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hstraj",
         description="Minimum-time B-spline joint trajectories through via points "
                     "(harmony search, Chen et al. 2013).",
@@ -239,6 +247,8 @@ def _safe_dirname(name: str) -> str:
 
 def _prepare_out(out: Path) -> None:
     """Create the output folder and check it is writable before any work is done."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"output path {out} exists and is not a folder; choose another --out")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -259,31 +269,60 @@ def write_outputs(
 ) -> list[Path]:
     """Write result.json, trajectory.csv/.json, profiles.png/.svg and animation.html.
 
-    Every file is written atomically (temporary name, then rename).
+    All or nothing: the files are written (each atomically) into a hidden staging folder
+    inside ``out`` and moved into ``out`` only once every one of them is complete, so a
+    failure at any stage (a plot, the HTML export, an interrupt) leaves no file of this run
+    behind.
 
     Returns:
         The paths written.
+
+    Raises:
+        OutputError: a file cannot be written (nothing of this run is left in ``out``).
     """
+    import os
+    import shutil
+    import tempfile
+
     from hstraj.io import atomic_write_text
 
-    written = []
-    path = out / "result.json"
-    atomic_write_text(path, json.dumps(result.to_dict(), indent=2) + "\n")
-    written.append(path)
-    result.trajectory.to_csv(out / "trajectory.csv", rate)
-    result.trajectory.to_json(out / "trajectory.json", rate)
-    written += [out / "trajectory.csv", out / "trajectory.json"]
+    names = ["result.json", "trajectory.csv", "trajectory.json"]
     if plots:
-        from hstraj.plotting import plot_profiles
-
-        plot_profiles(result, path=out / "profiles.png")
-        written += [out / "profiles.png", out / "profiles.svg"]
+        names += ["profiles.png", "profiles.svg"]
     if html and result.robot is not None:
-        from hstraj.animation import export_result_html
+        names.append("animation.html")
+    for name in names:  # checked first: the final moves must not fail half-way
+        if (out / name).is_dir():
+            raise OutputError(
+                f"cannot write '{out / name}': the path is an existing folder; remove it or "
+                "choose another --out"
+            )
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=".hstraj-stage-", dir=out))
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write into output folder {out}: {exc.strerror}; choose another with --out"
+        ) from None
+    try:
+        atomic_write_text(stage / "result.json", json.dumps(result.to_dict(), indent=2) + "\n")
+        result.trajectory.to_csv(stage / "trajectory.csv", rate)
+        result.trajectory.to_json(stage / "trajectory.json", rate)
+        if plots:
+            from hstraj.plotting import plot_profiles
 
-        export_result_html(result, out / "animation.html")
-        written.append(out / "animation.html")
-    return written
+            plot_profiles(result, path=stage / "profiles.png")
+        if html and result.robot is not None:
+            from hstraj.animation import export_result_html
+
+            export_result_html(result, stage / "animation.html")
+        for name in names:
+            try:
+                os.replace(stage / name, out / name)
+            except OSError as exc:
+                raise OutputError(f"cannot write '{out / name}': {exc.strerror}") from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return [out / name for name in names]
 
 
 if __name__ == "__main__":  # pragma: no cover

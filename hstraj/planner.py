@@ -236,7 +236,8 @@ def case_joint_via_points(case: Case, robot: Robot) -> FloatArray:
 
     if case.via_xyz is None or case.via_rpy is None:
         raise CaseError("has no via points", file=case.path, key="via_points")
-    poses = np.stack([pose_from_xyz_rpy(p, r) for p, r in zip(case.via_xyz, case.via_rpy)])
+    pairs = zip(case.via_xyz, case.via_rpy, strict=True)
+    poses = np.stack([pose_from_xyz_rpy(p, r) for p, r in pairs])
     seed = case.ik_seed
     if seed is None:
         seed = np.clip(np.zeros(n), robot.lower, robot.upper)

@@ -215,8 +215,11 @@ class TimingProblem:
         return Evaluation(dt, dt.sum(axis=1), ratio, self._position_excess(pk))
 
     def objective_batch(self, x: ArrayLike) -> FloatArray:
-        """Objective of candidates (B,): total time if feasible, else a penalty above any
-        feasible total time in the box that grows with the violation."""
+        """Objective of candidates (B,).
+
+        The total time if feasible, else a penalty above any feasible total time in the box
+        that grows with the violation.
+        """
         ev = self.evaluate(x)
         penalty = self.upper.sum() * self.n_vars * (
             2.0 + np.maximum(ev.ratio - 1.0, 0.0) + ev.position_excess

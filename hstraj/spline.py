@@ -44,11 +44,13 @@ FloatArray = NDArray[np.float64]
 DEGREES = (3, 5)
 PEAK_KEYS = ("position_min", "position_max", "velocity", "acceleration", "jerk")
 
-# The reciprocal of the smallest Cholesky pivot of the Jacobi-scaled quintic system: a lower
-# bound on its 2-norm condition number that tracked the true one within a factor ~1e2 on
-# thousands of random and adversarial interval sequences. Above this the knot velocities and
-# accelerations could carry relative errors above ~1e-8: refuse instead of returning them.
-_PIVOT_LIMIT = 1e6
+# Estimated condition number of the Jacobi-scaled quintic system: the reciprocal of its
+# smallest Cholesky pivot, a lower bound that tracked the true 2-norm condition number
+# within a factor ~1e2 on thousands of random and adversarial interval sequences. Against
+# exact rational arithmetic the relative error of the peaks grew like ~1.5e-15 * estimate^2
+# (neighbouring intervals 1e3 apart give ~5e2); above this limit they could be off by more
+# than ~1e-8, so the evaluator refuses rather than return them.
+_PIVOT_LIMIT = 2.5e3
 # Relative error allowed between an interval and its representation as a knot difference.
 _KNOT_RTOL = 1e-9
 # Relative residual allowed for the interpolation and boundary conditions of interpolate().
@@ -58,6 +60,8 @@ _EVAL_NOISE = 16.0 * np.finfo(float).eps
 # Segments (joints x intervals x candidates) per chunk of a batch: keeps temporaries small.
 _CHUNK_SEGMENTS = 4096
 _NEWTON_MAX_ITER = 80
+# Roots still unconverged when at most this many are left finish one by one.
+_SCALAR_TAIL = 8
 # Newton stops once its estimate of the remaining change of the peak value, before the last
 # step, is below this fraction of the value's variation over the bracket (after the step the
 # error is about the square of that for simple roots).
@@ -102,6 +106,16 @@ class Peaks:
                 )
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+
+    @classmethod
+    def _trusted(cls, arrays: tuple[FloatArray, ...], rest_to_rest: bool) -> Peaks:
+        """Build from freshly computed (n_joints,) float arrays, skipping the checks."""
+        obj = object.__new__(cls)
+        for name, arr in zip(PEAK_KEYS, arrays, strict=True):
+            arr.setflags(write=False)
+            object.__setattr__(obj, name, arr)
+        object.__setattr__(obj, "rest_to_rest", rest_to_rest)
+        return obj
 
     @property
     def n_joints(self) -> int:
@@ -249,7 +263,8 @@ def time_scale(
 
 
 def _check_degree(degree: int) -> int:
-    if isinstance(degree, bool) or not isinstance(degree, int | np.integer) or degree not in DEGREES:
+    integral = isinstance(degree, int | np.integer) and not isinstance(degree, bool)
+    if not integral or degree not in DEGREES:
         raise SplineError(f"degree must be 3 (cubic) or 5 (quintic), got {degree!r}")
     return int(degree)
 
@@ -275,7 +290,7 @@ def _check_q_via(q_via: ArrayLike) -> FloatArray:
     return q
 
 
-def _bad_rows_message(mask: FloatArray, batched: bool) -> str:
+def _bad_rows_message(mask: ArrayLike, batched: bool) -> str:
     rows = [int(i) for i in np.flatnonzero(mask)]
     if not batched:
         return ""
@@ -297,17 +312,16 @@ def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
             f"points), got {arr.shape}"
         )
     arr = arr.reshape(-1, m)
-    ok = (arr > 0.0) & (arr < np.inf)  # False for NaN too
-    if not ok.all():
-        bad_rows = ~ok.all(axis=1)
+    if not (arr.min() > 0.0 and arr.max() < np.inf):  # False for NaN too
+        bad_rows = ~((arr > 0.0) & (arr < np.inf)).all(axis=1)
         raise SplineError(
             "dt must hold finite durations > 0 [s]" + _bad_rows_message(bad_rows, batched)
         )
     # Eq. (6): the knots are the cumulative times; an interval far below the total time is
     # lost in their rounding, and the spline would no longer have the requested intervals.
+    later = arr[:, 1:]  # the first interval is its knot exactly
     times = np.cumsum(arr, axis=1)
-    rebuilt = np.diff(times, axis=1, prepend=0.0)
-    lost = np.abs(rebuilt - arr) > _KNOT_RTOL * arr
+    lost = np.abs((times[:, 1:] - times[:, :-1]) - later) > _KNOT_RTOL * later
     if lost.any():
         bad_rows = lost.any(axis=1)
         raise SplineError(
@@ -393,6 +407,8 @@ _CUBIC_HERMITE = np.array(
     ]
 )
 _RANGE = np.arange(8, dtype=float)
+_RHS_LEFT = np.array([360.0, -60.0])
+_RHS_RIGHT = np.array([360.0, 60.0])
 
 
 class _Hermite:
@@ -421,6 +437,11 @@ class _Hermite:
         self.knot_start = np.stack(ends[: len(ends) // 2], axis=-1)[:, None, :]  # (n, 1, c)
         self.knot_end = np.stack(ends[len(ends) // 2 :], axis=-1)[:, None, :]
         self.zero_ends = not any(np.any(e) for e in ends)
+        # The coefficients are linear in [q_i, D_i] (fixed) and the scaled knot derivatives.
+        table = _QUINTIC_HERMITE if degree == 5 else _CUBIC_HERMITE
+        fixed = np.stack((self.q_left[..., 0], self.delta), axis=-1)  # (n, 1, m, 2)
+        self.static = fixed @ table[:2]  # (n, 1, m, p + 1)
+        self.table_dynamic = table[2:]
         self.v0, self.a0, self.v1, self.a1 = (e[:, None] for e in (v0, a0, v1, a1))  # (n, 1)
 
     def _cubic_knots(self, g: FloatArray, batched: bool) -> FloatArray:
@@ -452,24 +473,21 @@ class _Hermite:
     def _quintic_knots(self, g: FloatArray, batched: bool) -> FloatArray:
         """Interior knot velocities and accelerations (n, B, m - 1, 2) (C4 at the knots)."""
         n, (bsz, m) = self.n, g.shape
-        g2 = g * g
-        g3 = g2 * g
-        feats = np.stack((g[:, :-1], g2[:, :-1], g3[:, :-1], g[:, 1:], g2[:, 1:], g3[:, 1:]), -1)
+        gp = g[:, :, None] ** _RANGE[1:5]  # g, g^2, g^3, g^4: (B, m, 4)
+        g2, g3 = gp[:, :, 1], gp[:, :, 2]
+        feats = np.concatenate((gp[:, :-1, :3], gp[:, 1:, :3]), axis=-1)
         band = (feats.reshape(-1, 6) @ _QUINTIC_BAND).reshape(bsz, m - 1, 4, 2)
         band = band.transpose(2, 0, 1, 3)  # (4: diag, off1, off2, off3; B; m-1; 2: v, a)
         band[1:, :, 0, 0] = 0.0  # knot 1 couples to the boundary (moved to the rhs), and the
         band[2:, :, 0, 1] = 0.0  # stacked band must not couple to the previous candidate
         band = band.reshape(4, -1)
-        w = 1.0 / np.sqrt(band[0])  # Jacobi scaling to a unit diagonal
-        ab = np.empty((4, w.size))
-        ab[3] = 1.0
-        ab[:3, :3] = 0.0
-        ab[2, 1:] = band[1, 1:] * w[1:] * w[:-1]
-        ab[1, 2:] = band[2, 2:] * w[2:] * w[:-2]
-        ab[0, 3:] = band[3, 3:] * w[3:] * w[:-3]
-        g3d = g3 * self.delta  # (n, B, m)
-        seg = np.stack((g3d * g, g3d), axis=-1)  # (n, B, m, 2): g^4 D, g^3 D
-        rhs = seg[:, :, :-1] * np.array([360.0, -60.0]) + seg[:, :, 1:] * np.array([360.0, 60.0])
+        diag = band[0].copy()
+        # Upper band storage for dpbsv: ab[3 - d, j] = A[j - d, j] is band[d, j]. No explicit
+        # Jacobi scaling: Cholesky's rounding errors are governed by the condition number of
+        # the Jacobi-scaled matrix whether or not it is scaled (van der Sluis, Demmel).
+        ab = band[::-1]
+        seg = self.delta[..., None] * gp[:, :, 3:1:-1]  # (n, B, m, 2): g^4 D, g^3 D
+        rhs = seg[:, :, :-1] * _RHS_LEFT + seg[:, :, 1:] * _RHS_RIGHT
         if not self.zero_ends:  # known boundary derivatives move to the right-hand side
             v0, a0, v1, a1 = self.v0, self.a0, self.v1, self.a1
             rhs[:, :, 0, 0] -= 168.0 * g3[:, 0] * v0 + 24.0 * g2[:, 0] * a0
@@ -477,15 +495,15 @@ class _Hermite:
             rhs[:, :, -1, 0] -= 168.0 * g3[:, -1] * v1 - 24.0 * g2[:, -1] * a1
             rhs[:, :, -1, 1] -= 24.0 * g2[:, -1] * v1 - 3.0 * g[:, -1] * a1
         rhs = rhs.reshape(n, -1)
-        rhs *= w
         factor, x, info = lapack.dpbsv(ab, rhs.T, lower=0, overwrite_ab=1, overwrite_b=1)
         if info != 0:
             raise SplineError(
                 "ill-conditioned intervals: the quintic spline system is numerically "
                 f"singular (LAPACK info {info}); make the intervals less disparate"
             )
-        # Cholesky pivots of the unit-diagonal matrix: 1 / min pivot bounds cond_2 from below.
-        estimate = 1.0 / (factor[3] * factor[3]).reshape(bsz, -1).min(axis=1)
+        # Pivots of the Jacobi-scaled matrix, u_jj^2 / a_jj: 1 / min pivot bounds its 2-norm
+        # condition number from below.
+        estimate = 1.0 / (factor[3] * factor[3] / diag).reshape(bsz, -1).min(axis=1)
         if not (estimate <= _PIVOT_LIMIT).all():
             bad = ~(estimate <= _PIVOT_LIMIT)
             raise SplineError(
@@ -493,8 +511,7 @@ class _Hermite:
                 f"condition number above {_PIVOT_LIMIT:g} (worst {np.nanmax(estimate):.3g}); "
                 "make the intervals less disparate" + _bad_rows_message(bad, batched)
             )
-        x = x.T * w
-        return x.reshape(n, bsz, m - 1, 2)
+        return x.T.reshape(n, bsz, m - 1, 2)
 
     def coefficients(self, dt: FloatArray, batched: bool) -> FloatArray:
         """Per-segment power coefficients in ``tau = (t - t_i) / dt_i`` for dt (B, m).
@@ -513,19 +530,11 @@ class _Hermite:
             knots[:, :, 1:m] = self._quintic_knots(g, batched) if p == 5 else self._cubic_knots(
                 g, batched
             )
-        hs = dt[:, :, None] if c == 1 else np.stack((dt, dt * dt), axis=-1)  # (B, m, c)
-        shape = (n, bsz, m, 1)
-        feats = np.concatenate(
-            (
-                np.broadcast_to(self.q_left, shape),
-                np.broadcast_to(self.delta[..., None], shape),
-                knots[:, :, :-1] * hs,
-                knots[:, :, 1:] * hs,
-            ),
-            axis=-1,
-        )
-        table = _QUINTIC_HERMITE if p == 5 else _CUBIC_HERMITE
-        return (feats.reshape(-1, 2 + 2 * c) @ table).reshape(n, bsz, m, p + 1)
+        hs = dt[:, :, None] ** _RANGE[1 : c + 1]  # dt, dt^2: (B, m, c)
+        feats = np.concatenate((knots[:, :, :-1] * hs, knots[:, :, 1:] * hs), axis=-1)
+        cp = (feats.reshape(-1, 2 * c) @ self.table_dynamic).reshape(n, bsz, m, p + 1)
+        cp += self.static
+        return cp
 
 
 # --------------------------------------------------------------------------------------------
@@ -549,16 +558,23 @@ def _horner(c: FloatArray, x: FloatArray) -> FloatArray:
     return out
 
 
-def _value_and_slope(c: FloatArray, dc: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """f(x) and f'(x) per row for coefficient rows c (R, d + 1), dc (R, d) and x (R,)."""
+def _value_and_slope(c2: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """f(x) and f'(x) per row; c2 (R, 2, d + 1) holds the coefficients of f and of f'."""
     if x.size > 256:  # long arrays: Horner streams columns, cheaper than powers
-        return _horner(c, x[:, None])[:, 0], _horner(dc, x[:, None])[:, 0]
-    powers = x[:, None] ** _RANGE[: c.shape[1]]  # short arrays: fewer numpy calls
-    return _vecdot(powers, c), _vecdot(powers[:, :-1], dc)
+        xc = x[:, None]
+        out = c2[:, :, -1] * xc
+        for k in range(c2.shape[2] - 2, -1, -1):
+            out += c2[:, :, k]
+            if k:
+                out *= xc
+        return out[:, 0], out[:, 1]
+    powers = x[:, None] ** _RANGE[: c2.shape[2]]  # short arrays: fewer numpy calls
+    out = _vecdot(powers[:, None, :], c2)
+    return out[:, 0], out[:, 1]
 
 
 def _vecdot(a: FloatArray, b: FloatArray) -> FloatArray:
-    return np.einsum("ij,ij->i", a, b)
+    return np.einsum("...i,...i->...", a, b)
 
 
 if hasattr(np, "vecdot"):  # numpy >= 2.0
@@ -566,30 +582,48 @@ if hasattr(np, "vecdot"):  # numpy >= 2.0
 
 
 def _newton(
-    c: FloatArray, lo: FloatArray, hi: FloatArray, flo: FloatArray, fhi: FloatArray
+    c: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    flo: FloatArray,
+    fhi: FloatArray,
+    curvature: FloatArray,
 ) -> FloatArray:
-    """Root of the polynomial with coefficient rows c on brackets [lo, hi] with a sign change.
+    """The root of f (coefficient rows c (R, d + 1)) in each bracket [lo, hi], flo * fhi < 0.
 
-    On each bracket f is monotone and of one convexity. The start is the chord point; its
-    Newton step lands on the Fourier side of the root (the tangent of a convex function lies
-    below it), or beyond the bracket and is clipped to the bracket end, which is on that side
-    too; from there Newton's iterates stay in the bracket and converge monotonically. The root
-    is wanted for the value of the antiderivative F there (a peak of F), so an entry stops
-    once the Newton estimate of the remaining change of F, ``|f * step|``, is below 1e-15 of
-    F's variation over the bracket: simple roots need a few iterations, near-multiple roots
-    (where F is flat) stop before the root itself is resolved. Unfinished entries go on alone.
+    On each bracket f has one convexity (``curvature`` has the sign of f'') and exactly one
+    root. From a point on the Fourier side of the root (where f f'' > 0) Newton's iterates
+    stay on that side and converge monotonically, whether or not f is monotone on the whole
+    bracket. The first iterate is the chord point: where f' there points along the bracket's
+    change (always, for a monotone f), its Newton step lands on the Fourier side, or beyond
+    the bracket and is clipped to the bracket end on that side, because the tangent of a
+    convex function lies below it; otherwise the Fourier end point is used. Iterates are
+    clipped to the bracket against rounding.
+
+    The root is wanted for the value of the antiderivative F there (a peak of F), so an entry
+    stops once the Newton estimate of the remaining change of F, ``|f * step|``, is below
+    ``_NEWTON_RTOL`` of F's variation over the bracket; simple roots take a few iterations
+    and near-multiple roots (where F is flat) stop before the root itself is resolved.
+    Unfinished entries go on alone.
     """
-    dc = c[:, 1:] * _RANGE[1 : c.shape[1]]
+    deg = c.shape[1] - 1
+    c2 = np.empty((c.shape[0], 2, deg + 1))
+    c2[:, 0] = c
+    c2[:, 1, :deg] = c[:, 1:] * _RANGE[1 : deg + 1]
+    c2[:, 1, deg] = 0.0
     width = hi - lo
     x = lo - flo * width / (fhi - flo)
+    f, slope = _value_and_slope(c2, x)
+    fourier = np.where(flo * curvature > 0.0, lo, hi)
+    x = np.where(slope * (fhi - flo) > 0.0, np.fmin(np.fmax(x - f / slope, lo), hi), fourier)
     tol = _NEWTON_RTOL * np.fmax(np.abs(flo), np.abs(fhi)) * width
     result = x
     active: NDArray[np.intp] | None = None
     for it in range(_NEWTON_MAX_ITER):
-        f, slope = _value_and_slope(c, dc, x)
+        f, slope = _value_and_slope(c2, x)
         step = f / slope
         x = np.fmin(np.fmax(x - step, lo), hi)
-        if it < 2:
+        if it < 1:
             continue
         done = np.abs(f * step) <= tol
         if active is None:
@@ -602,13 +636,50 @@ def _newton(
         if left <= done.size // 2:
             keep = np.flatnonzero(~done)
             active = keep if active is None else active[keep]
-            x, lo, hi, tol, c, dc = x[keep], lo[keep], hi[keep], tol[keep], c[keep], dc[keep]
+            if left <= _SCALAR_TAIL:
+                # A few slow roots left: whole-array steps no longer pay for themselves.
+                for i, k in zip(active.tolist(), keep.tolist(), strict=True):
+                    result[i] = _newton_scalar(
+                        c2[k].tolist(), x[k], lo[k], hi[k], flo[k], tol[k]
+                    )
+                break
+            x, lo, hi, flo, tol, c2 = x[keep], lo[keep], hi[keep], flo[keep], tol[keep], c2[keep]
     return result
 
 
+def _newton_scalar(
+    c2: list[list[float]], x: float, lo: float, hi: float, flo: float, tol: float
+) -> float:
+    """Safeguarded Newton for one root: bisection whenever a step leaves the bracket."""
+    coef, dcoef = c2
+    for _ in range(_NEWTON_MAX_ITER):
+        f = 0.0
+        slope = 0.0
+        for a, b in zip(reversed(coef), reversed(dcoef), strict=True):
+            f = f * x + a
+            slope = slope * x + b
+        if f == 0.0:
+            return x
+        if (f > 0.0) == (flo > 0.0):
+            lo = x
+        else:
+            hi = x
+        new = x - f / slope if slope != 0.0 else lo - 1.0
+        if not lo < new < hi:
+            new = 0.5 * (lo + hi)
+        if abs(f * (x - new)) <= tol or new in (lo, hi):
+            return new
+        x = new
+    return x
+
+
 def _cubic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
-    """Extremes of cubic segments, normalized units; cp (R, 4), rows grouped by ``groups``."""
-    d0, d1, d2, d3 = cp[:, 0], cp[:, 1], cp[:, 2], cp[:, 3]
+    """Extremes of cubic segments, normalized units; cp (R, 4), rows grouped by ``groups``.
+
+    Returns position min and max per group, and |velocity|, |acceleration|, |jerk| maxima
+    per row (segment), all in the normalized variable tau.
+    """
+    d1, d2, d3 = cp[:, 1], cp[:, 2], cp[:, 3]
     jerk = np.abs(6.0 * d3)  # constant per segment
     a_start = 2.0 * d2
     acc = np.fmax(np.abs(a_start), np.abs(a_start + 6.0 * d3))  # linear: the ends
@@ -627,9 +698,7 @@ def _cubic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
     pts[:, 1] = 1.0
     pts[:, 2] = _clip01(big / c2)
     pts[:, 3] = _clip01(d1 / big)
-    pos = _horner(cp, pts)
-    rows = cp.shape[0] // groups
-    pos = pos.reshape(groups, rows * 4)
+    pos = _horner(cp, pts).reshape(groups, -1)
     return pos.min(axis=1), pos.max(axis=1), vel, acc, jerk
 
 
@@ -640,9 +709,11 @@ def _quintic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
     per row (segment), all in the normalized variable tau.
     """
     n_rows = cp.shape[0]
+    per_group = n_rows // groups
     cv = cp[:, 1:] * _RANGE[1:6]  # velocity coefficients (R, 5)
-    ca = cv[:, 1:] * _RANGE[1:5]  # acceleration (R, 4)
-    cj = ca[:, 1:] * _RANGE[1:4]  # jerk (R, 3)
+    ca = np.zeros((n_rows, 5))  # acceleration, padded to the velocity's degree
+    ca[:, :4] = cv[:, 1:] * _RANGE[1:5]
+    cj = ca[:, 1:4] * _RANGE[1:4]  # jerk (R, 3)
     j0, j1, j2 = cj[:, 0], cj[:, 1], cj[:, 2]
     ts = _clip01(-0.5 * j1 / j2)  # snap root: jerk extreme, acceleration inflection
     sq = np.sqrt(j1 * j1 - 4.0 * j2 * j0)  # jerk roots: acceleration extremes
@@ -652,87 +723,124 @@ def _quintic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
     lo12 = np.fmin(r1, r2)
     hi12 = np.fmax(r1, r2)
     mid = np.fmax(lo12, ts)
-    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1 (sorted snap and jerk roots): on each piece the
-    # acceleration is monotone and of one convexity, and every jerk and acceleration
-    # extreme is a breakpoint.
+    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1 (sorted snap and jerk roots). On each piece the
+    # acceleration is monotone and of one convexity and the velocity of one convexity
+    # (jerk of one sign); every jerk and acceleration extreme is a breakpoint.
     bp = np.empty((n_rows, 5))
     bp[:, 0] = 0.0
     bp[:, 4] = 1.0
     np.fmin(lo12, ts, out=bp[:, 1])
     np.fmin(mid, hi12, out=bp[:, 2])
     np.fmax(mid, hi12, out=bp[:, 3])
-    jerk = np.abs(_horner(cj, bp)).max(axis=1)
-    av = _horner(ca, bp)
+    jv = _horner(cj, bp)
+    jerk = np.abs(jv).max(axis=1)
+    av = _horner(ca[:, :4], bp)
     acc = np.abs(av).max(axis=1)
-    # Acceleration roots, one per piece with a sign change: the velocity extremes. Values
-    # within the rounding of their evaluation count as zero: a rest-to-rest end gives
-    # A(1) ~ 1e-16 instead of 0, whose spurious sign change is a triple root.
-    noise = _EVAL_NOISE * np.abs(ca).sum(axis=1)
-    av[np.abs(av) <= noise[:, None]] = 0.0
-    roots = bp[:, :-1].copy()  # where a piece has no root: its start (a breakpoint)
-    flat = np.flatnonzero(av[:, :-1] * av[:, 1:] < 0.0)
+    vb = _horner(cv, bp)
+    # Values within the rounding of their evaluation count as zero: a rest-to-rest end gives
+    # A(1) ~ 1e-16 instead of 0, whose spurious sign change would be a triple root.
+    av[np.abs(av) <= (_EVAL_NOISE * np.abs(ca).sum(axis=1))[:, None]] = 0.0
+    vnoise = (_EVAL_NOISE * np.abs(cv).sum(axis=1))[:, None]
+    vb[np.abs(vb) <= vnoise] = 0.0
+    lo, hi = bp[:, :-1], bp[:, 1:]
+    # One Newton run finds, per piece, the acceleration root if the acceleration changes
+    # sign (a velocity extreme) and the velocity root if the velocity changes sign (a
+    # position extreme; one root at most, the velocity being of one convexity).
+    a_flat = np.flatnonzero(av[:, :-1] * av[:, 1:] < 0.0)
+    v_flat = np.flatnonzero(vb[:, :-1] * vb[:, 1:] < 0.0)
+    n_a = a_flat.size
+    flat = np.concatenate((a_flat, v_flat))
+    roots = lo.copy()  # where a piece has no acceleration root: its start (a breakpoint)
+    x_v = np.empty(0)
     if flat.size:
         seg = flat >> 2
-        roots.ravel()[flat] = _newton(
-            ca[seg], bp[:, :-1].ravel()[flat], bp[:, 1:].ravel()[flat],
-            av[:, :-1].ravel()[flat], av[:, 1:].ravel()[flat],
-        )
-    # Merged breakpoints, sorted by construction (b0 <= root0 <= b1 <= ... <= b4): on each
-    # piece the velocity is monotone (split at acceleration roots) and of one convexity
-    # (split at jerk roots), and every velocity extreme is a breakpoint.
+        fv = np.concatenate((av[:, :-1].ravel()[a_flat], vb[:, :-1].ravel()[v_flat]))
+        fh = np.concatenate((av[:, 1:].ravel()[a_flat], vb[:, 1:].ravel()[v_flat]))
+        plo = lo.ravel()[flat]
+        phi = hi.ravel()[flat]
+        coef = np.concatenate((ca[seg[:n_a]], cv[seg[n_a:]]))
+        # Sign of f'': snap (the acceleration's) at mid-piece; jerk (the velocity's) from
+        # its values at the piece ends, which share one sign.
+        snap = cj[seg[:n_a], 1] + cj[seg[:n_a], 2] * (plo[:n_a] + phi[:n_a])
+        jsum = (jv[:, :-1] + jv[:, 1:]).ravel()[v_flat]
+        x = _newton(coef, plo, phi, fv, fh, np.concatenate((snap, jsum)))
+        roots.ravel()[a_flat] = x[:n_a]
+        x_v = x[n_a:]
+    # Merged breakpoints, sorted by construction (b0 <= root0 <= b1 <= ... <= b4): every
+    # velocity extreme is one of them.
     bp9 = np.empty((n_rows, 9))
     bp9[:, 0::2] = bp
     bp9[:, 1::2] = roots
     vv = _horner(cv, bp9)
     vel = np.abs(vv).max(axis=1)
-    # Velocity roots: the position extremes (plus the segment ends, the via points).
-    noise = _EVAL_NOISE * np.abs(cv).sum(axis=1)
-    vv[np.abs(vv) <= noise[:, None]] = 0.0
-    flat = np.flatnonzero(vv[:, :-1] * vv[:, 1:] < 0.0)
-    zero = np.flatnonzero(vv[:, 1:-1] == 0.0)  # roots exactly at an interior breakpoint
+    vv[np.abs(vv) <= vnoise] = 0.0
+    # Position extremes: the via points, the velocity roots found above, velocity zeros at
+    # breakpoints, and pairs of roots around a velocity extreme of the other sign than the
+    # piece's ends (a reversal inside the piece).
     ends = np.empty((n_rows, 2))
     ends[:, 0] = cp[:, 0]
     ends[:, 1] = cp.sum(axis=1)
     ends = ends.reshape(groups, -1)
     pmin = ends.min(axis=1)
     pmax = ends.max(axis=1)
-    if flat.size or zero.size:
-        seg = flat >> 3
-        x = _newton(
-            cv[seg], bp9[:, :-1].ravel()[flat], bp9[:, 1:].ravel()[flat],
-            vv[:, :-1].ravel()[flat], vv[:, 1:].ravel()[flat],
+    zero = np.flatnonzero(vv[:, 1:-1] == 0.0)
+    both = vv[:, 0:-2:2] * vv[:, 1:-1:2] < 0.0  # b_i to root_i
+    both &= vv[:, 1:-1:2] * vv[:, 2::2] < 0.0  # and root_i to b_{i+1}: two roots
+    pair = np.flatnonzero(both)
+    if pair.size:
+        sub = np.concatenate((2 * pair, 2 * pair + 1))  # the two halves in bp9's pieces
+        sub_lo = bp9[:, :-1].ravel()[sub]
+        sub_hi = bp9[:, 1:].ravel()[sub]
+        psub = sub >> 3
+        jsub = cj[psub, 0] + cj[psub, 1] * 0.5 * (sub_lo + sub_hi)
+        jsub += cj[psub, 2] * (0.5 * (sub_lo + sub_hi)) ** 2
+        x2 = _newton(
+            cv[psub], sub_lo, sub_hi, vv[:, :-1].ravel()[sub], vv[:, 1:].ravel()[sub], jsub
         )
+    if v_flat.size or zero.size or pair.size:
+        segs = [v_flat >> 2]
+        xs = [x_v]
         if zero.size:
-            seg = np.concatenate((seg, zero // 7))
-            x = np.concatenate((x, bp9[:, 1:-1].ravel()[zero]))
-        pv = _horner(cp[seg], x[:, None])[:, 0]
-        grp = seg // (n_rows // groups)
+            segs.append(zero // 7)
+            xs.append(bp9[:, 1:-1].ravel()[zero])
+        if pair.size:
+            segs.append(psub)
+            xs.append(x2)
+        seg = np.concatenate(segs)
+        pv = _horner(cp[seg], np.concatenate(xs)[:, None])[:, 0]
+        grp = seg // per_group
         np.minimum.at(pmin, grp, pv)
         np.maximum.at(pmax, grp, pv)
     return pmin, pmax, vel, acc, jerk
 
 
-def _peaks_from_coefficients(cp: FloatArray, dt: FloatArray) -> tuple[FloatArray, ...]:
-    """Exact extremes of every joint of every candidate.
+def _peaks_from_coefficients(
+    cp: FloatArray, dt: FloatArray, per_segment: bool = False
+) -> tuple[FloatArray, ...]:
+    """Exact extremes of every joint of every candidate (call with numpy warnings off).
 
     Args:
         cp: normalized segment coefficients (n, B, m, p + 1) (see ``_Hermite.coefficients``).
         dt: interval durations (B, m) [s].
 
+        per_segment: keep the derivative maxima of every segment.
+
     Returns:
-        position_min, position_max, |velocity|, |acceleration|, |jerk| maxima, each (n, B).
+        position_min, position_max (n, B), and |velocity|, |acceleration|, |jerk| maxima,
+        each (n, B), or (n, B, m) with ``per_segment``.
     """
     n, bsz, m, k = cp.shape
     flat = cp.reshape(-1, k)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        kernel = _quintic_peaks if k == 6 else _cubic_peaks
-        pmin, pmax, vel, acc, jerk = kernel(flat, n * bsz)
-        g = 1.0 / dt
-        g2 = g * g
-        shape = (n, bsz, m)
-        vel = (vel.reshape(shape) * g).max(axis=-1)  # back to physical units
-        acc = (acc.reshape(shape) * g2).max(axis=-1)
-        jerk = (jerk.reshape(shape) * (g2 * g)).max(axis=-1)
+    kernel = _quintic_peaks if k == 6 else _cubic_peaks
+    pmin, pmax, vel, acc, jerk = kernel(flat, n * bsz)
+    g = 1.0 / dt
+    g2 = g * g
+    shape = (n, bsz, m)
+    vel = vel.reshape(shape) * g  # back to physical units
+    acc = acc.reshape(shape) * g2
+    jerk = jerk.reshape(shape) * (g2 * g)
+    if not per_segment:
+        vel, acc, jerk = vel.max(axis=-1), acc.max(axis=-1), jerk.max(axis=-1)
     return pmin.reshape(n, bsz), pmax.reshape(n, bsz), vel, acc, jerk
 
 
@@ -741,8 +849,8 @@ def _finite_or_raise(arrays: tuple[FloatArray, ...], batched: bool) -> None:
     if np.isfinite(total):
         return
     ok = np.isfinite(arrays[0])
-    for arr in arrays[1:]:
-        ok &= np.isfinite(arr)
+    for arr in arrays[1:]:  # (n, B) or, per segment, (n, B, m)
+        ok &= np.isfinite(arr).reshape(ok.shape[0], ok.shape[1], -1).all(axis=-1)
     if not ok.all():
         bad = ~ok.all(axis=0)
         raise SplineError(
@@ -790,9 +898,20 @@ class PeakEvaluator:
         """Number of joints."""
         return self._hermite.n
 
-    def _evaluate(self, dt: FloatArray, batched: bool) -> tuple[FloatArray, ...]:
+    def _evaluate(
+        self, dt: FloatArray, batched: bool, per_segment: bool = False
+    ) -> tuple[FloatArray, ...]:
+        # Divisions by zero and overflow are expected (roots that do not exist go to NaN or
+        # inf and are clipped away; overflowing peaks are caught below).
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return self._evaluate_quietly(dt, batched, per_segment)
+
+    def _evaluate_quietly(
+        self, dt: FloatArray, batched: bool, per_segment: bool
+    ) -> tuple[FloatArray, ...]:
         if dt.shape[0] <= self._chunk:
-            out = _peaks_from_coefficients(self._hermite.coefficients(dt, batched), dt)
+            cp = self._hermite.coefficients(dt, batched)
+            out = _peaks_from_coefficients(cp, dt, per_segment)
         else:
             parts = []
             for start in range(0, dt.shape[0], self._chunk):
@@ -803,7 +922,7 @@ class PeakEvaluator:
                     if batched:  # re-raise with row numbers of the whole batch
                         self._hermite.coefficients(dt, batched)
                     raise exc
-                parts.append(_peaks_from_coefficients(cp, part))
+                parts.append(_peaks_from_coefficients(cp, part, per_segment))
             out = tuple(np.concatenate(p, axis=1) for p in zip(*parts, strict=True))
         _finite_or_raise(out, batched)
         return out
@@ -822,27 +941,31 @@ class PeakEvaluator:
         """
         arr = _check_dt(dt, self._hermite.m, batched=False)
         out = self._evaluate(arr, batched=False)
-        return Peaks(*(o[:, 0] for o in out), rest_to_rest=self.rest_to_rest)
+        return Peaks._trusted(tuple(o[:, 0] for o in out), self.rest_to_rest)
 
-    def peaks_batch(self, dt: ArrayLike) -> PeakBatch:
+    def peaks_batch(self, dt: ArrayLike, *, per_segment: bool = False) -> PeakBatch:
         """Exact peaks of a batch of candidates.
 
         Args:
             dt: interval durations (B, n_via - 1) [s], each finite and > 0.
+            per_segment: give velocity, acceleration and jerk maxima per segment,
+                (B, n_via - 1, n_joints), instead of over the whole trajectory.
 
         Returns:
             :class:`PeakBatch`: dict with keys position_min, position_max, velocity,
-            acceleration, jerk, each (B, n_joints) [rad, rad/s, rad/s^2, rad/s^3].
+            acceleration, jerk, each (B, n_joints) [rad, rad/s, rad/s^2, rad/s^3] (the last
+            three (B, n_via - 1, n_joints) with ``per_segment``).
 
         Raises:
             SplineError: bad dt, or ill-conditioned rows (their indices are in the message).
         """
         arr = _check_dt(dt, self._hermite.m, batched=True)
-        out = self._evaluate(arr, batched=True)
-        return PeakBatch(
-            {key: np.ascontiguousarray(o.T) for key, o in zip(PEAK_KEYS, out, strict=True)},
-            rest_to_rest=self.rest_to_rest,
-        )
+        out = self._evaluate(arr, batched=True, per_segment=per_segment)
+        order = (1, 2, 0) if per_segment else (1, 0)  # (n, B[, m]) -> (B[, m], n)
+        arrays = {key: np.ascontiguousarray(out[i].T) for i, key in enumerate(PEAK_KEYS[:2])}
+        for i, key in enumerate(PEAK_KEYS[2:], start=2):
+            arrays[key] = np.ascontiguousarray(out[i].transpose(order))
+        return PeakBatch(arrays, rest_to_rest=self.rest_to_rest)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1000,9 +1123,10 @@ class JointSpline:
     def peaks(self) -> Peaks:
         """Exact extremes over [0, T] of position, |velocity|, |acceleration| and |jerk|."""
         cp, dt = self._segment_coefficients()
-        out = _peaks_from_coefficients(cp, dt)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            out = _peaks_from_coefficients(cp, dt)
         _finite_or_raise(out, batched=False)
-        return Peaks(*(o[:, 0] for o in out), rest_to_rest=self.rest_to_rest)
+        return Peaks._trusted(tuple(o[:, 0] for o in out), self.rest_to_rest)
 
 
 def interpolate(
@@ -1036,7 +1160,8 @@ def interpolate(
     v0, v1, a0, a1, rest = _boundary_arrays(boundary, n, p)
     # Same conditioning checks as the fast path, so that whatever the optimizers accept can
     # be built.
-    _Hermite(q, p, v0, v1, a0, a1).coefficients(h, batched=False)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        _Hermite(q, p, v0, v1, a0, a1).coefficients(h, batched=False)
     t = np.concatenate(([0.0], np.cumsum(h[0])))
     knots = np.concatenate((np.full(p, t[0]), t, np.full(p, t[-1])))  # Eq. (6)
     n_ctrl = m + p

@@ -155,7 +155,9 @@ def eq14(q_via: NDArray[np.float64], velocity: NDArray[np.float64]) -> NDArray[n
     return out
 
 
-def reference_spline(via_times: NDArray[np.float64], q_via: NDArray[np.float64], degree: int) -> BSpline:
+def reference_spline(
+    via_times: NDArray[np.float64], q_via: NDArray[np.float64], degree: int
+) -> BSpline:
     """scipy's interpolating spline of the given degree, rest to rest at both ends.
 
     For odd degree with end derivatives given, ``make_interp_spline`` puts the knots at the
@@ -192,7 +194,7 @@ def exact_extremes(
                 if not b > a:
                     continue
                 res = minimize_scalar(
-                    lambda t, k=k: -sign * float(f(t)[k]),
+                    lambda t, k=k, sign=sign: -sign * float(f(t)[k]),
                     bounds=(a, b),
                     method="bounded",
                     options={"xatol": 1e-13 * max(1.0, via_times[-1])},
