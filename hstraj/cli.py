@@ -18,6 +18,10 @@ from hstraj._version import __version__
 from hstraj.errors import HstrajError, OutputError
 
 DEFAULT_RATE = 250.0
+# Kept equal to hstraj.planner.METHODS / DEFAULT_METHOD (a test checks) so that --help does
+# not import the numerical stack.
+METHODS = ("tsqp", "nhs", "ihs", "hs", "sqp")
+DEFAULT_METHOD = "tsqp"
 
 
 def _positive_float(text: str) -> float:
@@ -51,8 +55,11 @@ def _nonnegative_int(text: str) -> int:
 
 
 def _add_planning_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", choices=["nhs", "ihs", "hs", "sqp"], default="nhs",
-                   help="optimizer (default: nhs, the paper's new harmony search)")
+    p.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,
+                   help="optimizer (default: tsqp, hstraj's time-scaled SQP; nhs is the "
+                        "paper's new harmony search, sqp its SQP baseline)")
+    p.add_argument("--polish", action="store_true",
+                   help="refine a harmony search's best timing with tsqp at the end")
     p.add_argument("--seed", type=_nonnegative_int, default=1,
                    help="random seed; the same seed gives the same plan (default: 1)")
     p.add_argument("--max-evals", type=_positive_int, default=20_000,
@@ -213,7 +220,8 @@ def _plan_one(case: Any, args: argparse.Namespace, spline: str, robot: Any = Non
     try:
         return plan(case, spline=spline, method=args.method, seed=args.seed,
                     limit_mode=args.limit_mode, max_evals=args.max_evals,
-                    stop_below=args.stop_below, callback=callback, robot=robot)
+                    stop_below=args.stop_below, callback=callback, robot=robot,
+                    polish=args.polish)
     finally:
         close()
 

@@ -16,18 +16,23 @@ from hstraj.errors import CaseError, PlanningError
 from hstraj.harmony import HarmonyOptions, History, harmony_search
 from hstraj.limits import Boundary, Limits
 from hstraj.problem import LIMIT_MODES, RATIO_TOL, SCALE_MARGIN, TimingProblem
-from hstraj.spline import interpolate, time_scale
+from hstraj.spline import Peaks, interpolate, time_scale
 from hstraj.sqp import sqp
 from hstraj.trajectory import Trajectory
+from hstraj.tsqp import time_scaled_sqp
 
 if TYPE_CHECKING:
     from hstraj.robot import Robot
 
 FloatArray = NDArray[np.float64]
 
-METHODS = ("nhs", "ihs", "hs", "sqp")
-#: What `plan` and the command line use when no method / limit mode is named.
-DEFAULT_METHOD = "nhs"
+#: "tsqp": hstraj's time-scaled SQP (fast, local; `hstraj.tsqp`); "nhs": the paper's new HS;
+#: "ihs": improved HS (Mahdavi et al. 2007); "hs": original HS (Geem et al. 2001); "sqp": the
+#: paper's SQP baseline (SLSQP from {2.0, ...}).
+METHODS = ("tsqp", "nhs", "ihs", "hs", "sqp")
+#: What `plan` and the command line use when no method / limit mode is named (the evidence
+#: for both choices is in benchmarks/results/peers.md and table_v.md).
+DEFAULT_METHOD = "tsqp"
 DEFAULT_LIMIT_MODE = "scaled"
 SPLINES = {"cubic": 3, "quintic": 5}
 #: The paper's SQP start (section 5): every interval 2.0 s.
@@ -157,6 +162,7 @@ def plan(
     x0: ArrayLike | None = None,
     robot: Robot | None = None,
     callback: Callable[[Any], None] | None = None,
+    polish: bool = False,
 ) -> PlanResult:
     """Plan the minimum-time trajectory of a case.
 
@@ -166,7 +172,8 @@ def plan(
     Args:
         case: a `Case`, or the path of a TOML case file.
         spline: "quintic" or "cubic".
-        method: "nhs" (the paper's new HS), "ihs", "hs" or "sqp".
+        method: "tsqp" (default: hstraj's time-scaled SQP, see `hstraj.tsqp`), "nhs" (the
+            paper's new HS), "ihs", "hs" or "sqp" (the paper's SQP baseline).
         seed: seed of the optimizer's random numbers (same seed, same result).
         limit_mode: "scaled" (default; time scaling, feasible by construction) or "penalty"
             (the paper's: infeasible candidates rank below feasible ones). Non rest-to-rest
@@ -179,6 +186,8 @@ def plan(
         x0: start of SQP (n_via - 1,) [s]; None for the paper's {2.0, ...}.
         robot: an already loaded robot for the case (skips loading it again).
         callback: called with the optimizer's intermediate result; raise StopIteration to stop.
+        polish: after a harmony search ("nhs", "ihs", "hs") in "scaled" mode, refine its best
+            timing with "tsqp" within the remaining budget.
 
     Returns:
         The plan; ``feasible`` is the verdict of an exact final check.
@@ -217,6 +226,7 @@ def plan(
         case_name=case.name,
         robot=robot,
         callback=callback,
+        polish=polish,
     )
 
 
@@ -322,6 +332,7 @@ def plan_joints(
     case_name: str = "joints",
     robot: Robot | None = None,
     callback: Callable[[Any], None] | None = None,
+    polish: bool = False,
 ) -> PlanResult:
     """Plan the minimum-time timing of joint via points (no robot model needed).
 
@@ -330,8 +341,16 @@ def plan_joints(
         limits: joint limits.
         spline: "quintic" or "cubic".
         boundary: boundary velocities/accelerations; None for rest to rest.
-        method, seed, limit_mode, max_evals, stop_below, options, upper, x0, callback: as
-            in `plan`.
+        method: as in `plan`.
+        seed: as in `plan`.
+        limit_mode: as in `plan`.
+        max_evals: as in `plan`.
+        stop_below: as in `plan`.
+        options: as in `plan`.
+        upper: as in `plan`.
+        x0: start of "sqp" / "tsqp" (n_via - 1,) [s]; None for their defaults.
+        callback: as in `plan`.
+        polish: as in `plan`.
         joint_names: names of the joints (default joint_1 ... joint_n).
         case_name: label of the result.
         robot: the robot, kept in the result for animation.
@@ -368,7 +387,22 @@ def plan_joints(
     problem = TimingProblem(q_via, limits, degree, boundary, limit_mode=limit_mode, upper=upper)
 
     start = time.perf_counter()
-    if method == "sqp":
+    note = ""
+    if method == "tsqp" and boundary is not None:
+        method_used = "sqp"
+        note = "tsqp needs rest-to-rest boundaries; the paper's SQP was used instead"
+    else:
+        method_used = method
+    if method_used == "tsqp":
+        opt = time_scaled_sqp(
+            problem,
+            None if x0 is None else np.asarray(x0, dtype=float),
+            max_evals=max_evals,
+            stop_below=stop_below,
+            callback=callback,
+        )
+        dt_best = np.asarray(opt.x, dtype=float)
+    elif method_used == "sqp":
         start_x = (
             np.full(problem.n_vars, PAPER_SQP_START) if x0 is None else np.asarray(x0, float)
         )
@@ -400,7 +434,18 @@ def plan_joints(
             callback=callback,
         )
         dt_best = problem.to_intervals(opt.x)
+        if polish and problem.limit_mode == "scaled" and problem.evaluations < max_evals:
+            # Finish the global search with the exact local method from its best point.
+            fine = time_scaled_sqp(
+                problem, dt_best, max_evals=max_evals - problem.evaluations,
+                stop_below=stop_below, callback=callback,
+            )
+            if fine.success and fine.fun < dt_best.sum():
+                dt_best = np.asarray(fine.x, dtype=float)
+                note = f"polished by tsqp ({fine.nfev} evaluations)"
     wall = time.perf_counter() - start
+    if note:
+        opt.message = f"{opt.message}; {note}" if opt.message else note
     return _finish(
         q_via, dt_best, limits, degree, boundary, names, problem, opt, wall, method, spline,
         seed, limit_mode, case_name, robot,
@@ -412,6 +457,26 @@ def _with_budget(opts: HarmonyOptions, max_evals: int, stop_below: float | None)
 
     # The evaluation budget governs; NHS spends several evaluations per improvisation.
     return replace(opts, max_evals=int(max_evals), max_iter=None, stop_below=stop_below)
+
+
+def _final_peaks(traj_spline: Any, problem: TimingProblem, dt: FloatArray) -> Peaks:
+    """Peaks of the final timing by both routes of `hstraj.spline`, the larger of each.
+
+    The B-spline form (what the trajectory evaluates) and the Hermite form (what the
+    optimizers saw) round differently; where the intervals are very disparate, the B-spline
+    form's derivatives lose digits to differences of nearly equal control points. Taking
+    the worse of the two keeps the verdict and the stretch on the safe side.
+    """
+    a = traj_spline.peaks()
+    b = problem.evaluator.peaks(dt)
+    return Peaks(
+        np.minimum(a.position_min, b.position_min),
+        np.maximum(a.position_max, b.position_max),
+        np.maximum(a.velocity, b.velocity),
+        np.maximum(a.acceleration, b.acceleration),
+        np.maximum(a.jerk, b.jerk),
+        rest_to_rest=a.rest_to_rest,
+    )
 
 
 def _finish(
@@ -433,18 +498,26 @@ def _finish(
 ) -> PlanResult:
     # The final, exact check is made on a spline built afresh, not on the optimizer's numbers.
     traj_spline = interpolate(q_via, dt, degree, boundary)
-    peaks = traj_spline.peaks()
+    peaks = _final_peaks(traj_spline, problem, dt)
     stretched = ""
     if boundary is None:
         # Rest to rest: a timing that breaks a velocity, acceleration or jerk limit (SQP out
         # of budget, a penalty run that found nothing feasible) is stretched onto its limits
         # rather than handed back; the path, hence the position range, does not change.
-        s = float(time_scale(peaks, limits))
-        if s > 1.0:
-            dt = dt * (s * (1.0 + SCALE_MARGIN))
+        # Rounding can leave a stretched timing a hair above a limit: stretch again, with a
+        # growing margin.
+        total = 1.0
+        for attempt in range(4):
+            s = float(time_scale(peaks, limits))
+            if not s > 1.0:
+                break
+            factor = s * (1.0 + SCALE_MARGIN * 10.0**attempt)
+            total *= factor
+            dt = dt * factor
             traj_spline = interpolate(q_via, dt, degree, boundary)
-            peaks = traj_spline.peaks()
-            stretched = f"; the optimizer's timing broke a limit, stretched {s:.6g} times"
+            peaks = _final_peaks(traj_spline, problem, dt)
+        if total > 1.0:
+            stretched = f"; the optimizer's timing broke a limit, stretched {total:.6g} times"
     ratios = {
         "velocity": peaks.velocity / limits.velocity,
         "acceleration": peaks.acceleration / limits.acceleration,

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult, minimize
@@ -87,13 +88,15 @@ class _Tracker:
                 self.h_best.append(self.best_f)
                 self.h_time.append(time.perf_counter() - self.start)
                 if self.stop_below is not None and self.best_f < self.stop_below:
-                    raise _Budget(Status.STOP_BELOW, f"total time below stop_below={self.stop_below}")
+                    raise _Budget(
+                        Status.STOP_BELOW, f"total time below stop_below={self.stop_below}"
+                    )
         if self.callback is not None and self.best_x is not None:
             try:
                 self.callback(OptimizeResult(x=self.best_x, fun=self.best_f, nfev=self.nfev))
             except StopIteration:
                 raise _Budget(Status.CALLBACK, "stopped by the callback") from None
-        for row, ri, ei in zip(dt, r, excess):
+        for row, ri, ei in zip(dt, r, excess, strict=False):
             self._cache[row.tobytes()] = np.append(1.0 - ri, -ei)
         if len(self._cache) > 4096:
             self._cache.clear()
@@ -122,7 +125,7 @@ class _Tracker:
 
 
 def saturate(
-    segment_ratios: Callable[[FloatArray], FloatArray], dt: ArrayLike, *, sweeps: int = 8
+    segment_ratios: Callable[[FloatArray], FloatArray], dt: ArrayLike, *, sweeps: int = 4
 ) -> FloatArray:
     """Fixed-point sweeps: scale each interval by its own segment's tightest ratio.
 

@@ -36,7 +36,7 @@ def test_result_json_is_consistent(planned: tuple[Path, dict]) -> None:
     _, res = planned
     assert res["feasible"] is True
     assert res["case"] == "qh165-spot-weld" and res["spline"] == "quintic"
-    assert res["method"] == "nhs" and res["seed"] == 4
+    assert res["method"] == "tsqp" and res["seed"] == 4
     assert abs(sum(res["intervals"]) - res["total_time"]) < 1e-12
     np.testing.assert_allclose(np.diff(res["via_times"]), res["intervals"], rtol=1e-12)
     assert len(res["joint_names"]) == 6 and len(res["joint_via_points"]) == 6
@@ -117,3 +117,11 @@ def test_summary_is_printed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     assert code == 0
     out = capsys.readouterr().out
     assert "T = " in out and "intervals" in out and str(tmp_path) in out
+
+
+def test_cli_method_list_matches_the_planner() -> None:
+    import hstraj.cli as cli
+    import hstraj.planner as planner
+
+    assert cli.METHODS == planner.METHODS
+    assert cli.DEFAULT_METHOD == planner.DEFAULT_METHOD

@@ -48,7 +48,7 @@ def test_default_plan_of_the_case(qh165, spline: str) -> None:
     # Within every limit by an independent dense check.
     peaks = _independent_peaks(result)
     lim = result.limits
-    for row, limit in zip(peaks, (lim.velocity, lim.acceleration, lim.jerk)):
+    for row, limit in zip(peaks, (lim.velocity, lim.acceleration, lim.jerk), strict=False):
         assert np.all(row <= limit * (1 + 1e-9))
     assert np.all(result.total_time >= result.lower_bounds.sum())
     assert np.all(result.position_range[:, 0] >= lim.position_lower)

@@ -1,0 +1,97 @@
+"""Tests of hstraj's time-scaled SQP (hstraj.tsqp)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from hstraj.case import bundled_case_path, load_case
+from hstraj.errors import PlanningError
+from hstraj.harmony import Status
+from hstraj.limits import Boundary, Limits
+from hstraj.problem import TimingProblem
+from hstraj.tsqp import saturate, time_scaled_sqp
+
+
+@pytest.fixture(scope="module")
+def case():
+    c = load_case(bundled_case_path())
+    q = np.radians(np.array(c.reference["joint_via_points"]))
+    lim = Limits(c.velocity, c.acceleration, c.jerk, c.robot.position_lower,
+                 c.robot.position_upper)
+    return c, q, lim
+
+
+@pytest.mark.parametrize("degree,key", [(5, "quintic"), (3, "cubic")])
+def test_reaches_the_best_known_optimum(case, degree: int, key: str) -> None:
+    c, q, lim = case
+    problem = TimingProblem(q, lim, degree)
+    res = time_scaled_sqp(problem)
+    ref = c.reference[f"{key}_total_time"]
+    assert res.success
+    # The reference comes from an independent many-start local search (6 digits).
+    assert abs(res.fun - ref) <= 2e-5 * ref
+    np.testing.assert_allclose(res.x, c.reference[f"{key}_intervals"], atol=2e-3)
+    assert problem.raw(res.x[None, :]).feasible[0]
+
+
+def _random_problem(rng: np.random.Generator, n_via: int, n: int) -> TimingProblem:
+    q = np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+    lim = Limits(rng.uniform(0.5, 2, n), rng.uniform(0.5, 3, n), rng.uniform(1, 10, n))
+    return TimingProblem(q, lim, 5)
+
+
+def test_matches_a_many_start_reference(rng: np.random.Generator) -> None:
+    """On small random problems, as good as the best of 12 SLSQP starts (independent code)."""
+    for _ in range(3):
+        problem = _random_problem(rng, 4, 2)
+        res = time_scaled_sqp(problem)
+        best = np.inf
+        for x0 in rng.uniform(problem.lower, problem.upper, (12, problem.n_vars)):
+            r = minimize(np.sum, x0, jac=np.ones_like, bounds=problem.bounds, method="SLSQP",
+                         constraints=[{"type": "ineq", "fun": problem.constraints}],
+                         options={"maxiter": 300, "ftol": 1e-12})
+            if problem.constraints(r.x).min() >= -1e-9:
+                best = min(best, r.x.sum())
+        assert res.fun <= best * (1 + 1e-4)
+        assert problem.raw(res.x[None, :]).feasible[0]
+
+
+def test_result_is_always_feasible_and_above_eq14(rng: np.random.Generator) -> None:
+    for n_via in (2, 3, 10, 40):
+        problem = _random_problem(rng, n_via, 3)
+        res = time_scaled_sqp(problem, max_evals=3000)
+        assert problem.raw(res.x[None, :]).feasible[0]
+        assert res.fun >= problem.lower.sum()
+        assert res.nfev <= 3000
+
+
+def test_budget_stop_below_and_callback(case) -> None:
+    _, q, lim = case
+    res = time_scaled_sqp(TimingProblem(q, lim, 5), max_evals=12)
+    assert res.status == Status.MAX_EVALS and res.nfev <= 12 and res.success
+    res = time_scaled_sqp(TimingProblem(q, lim, 5), stop_below=6.6)
+    assert res.status == Status.STOP_BELOW and res.fun < 6.6
+
+    def stop(_):
+        raise StopIteration
+
+    res = time_scaled_sqp(TimingProblem(q, lim, 5), callback=stop)
+    assert res.status == Status.CALLBACK and np.isfinite(res.fun)
+
+
+def test_saturate_improves_on_the_scaled_start(case) -> None:
+    _, q, lim = case
+    problem = TimingProblem(q, lim, 5)
+    start = problem.lower * problem.scale_factors(problem.lower[None, :])[0]
+    sat = saturate(lambda x: problem.segment_ratios(x)[0], problem.lower)
+    assert sat.sum() <= start.sum() * (1 + 1e-12)
+    assert problem.raw(sat[None, :] * (1 + 1e-9)).feasible[0]
+
+
+def test_refuses_moving_boundaries(case) -> None:
+    _, q, lim = case
+    b = Boundary(np.full(6, 0.01), np.zeros(6))
+    with pytest.raises(PlanningError, match="rest-to-rest"):
+        time_scaled_sqp(TimingProblem(q, lim, 5, b, limit_mode="penalty"))
