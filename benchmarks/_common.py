@@ -37,7 +37,7 @@ import hstraj.planner
 from hstraj.case import Case, bundled_case_path, load_case
 from hstraj.errors import CaseError, HstrajError, SplineError
 from hstraj.limits import Limits
-from hstraj.problem import RATIO_TOL, TimingProblem
+from hstraj.problem import RATIO_TOL, SCALE_MARGIN, TimingProblem
 from hstraj.spline import interpolate
 
 FloatArray = NDArray[np.float64]
@@ -166,7 +166,8 @@ class RecordingProblem(TimingProblem):
     """A `TimingProblem` that records the best feasible total time at every evaluation.
 
     Every candidate evaluated through `evaluate` (objective, objective_batch, feasible,
-    to_intervals) or `constraints` counts once, as in `TimingProblem.evaluations`; each time
+    to_intervals), `segment_ratios` or `constraints` counts once, as in
+    `TimingProblem.evaluations` (compare the two to see that nothing went around); each time
     the best feasible total time improves, (evaluations, wall time, CPU time, best) is
     appended to the trace. The clocks start when the problem is built, so set-up spent by an
     optimizer after that counts against it.
@@ -205,6 +206,19 @@ class RecordingProblem(TimingProblem):
         self._note(ev.total_time, ev.feasible, ev.dt)
         return ev
 
+    def segment_ratios(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        r, excess = super().segment_ratios(dt)
+        d = np.atleast_2d(np.asarray(dt, dtype=float))
+        worst = r.max(axis=1)
+        if self.boundary is None or self.boundary.is_rest:
+            # Rest to rest: stretching by s* = max_i r_i makes any candidate feasible with
+            # its tightest limit touching (the "scaled" reading, as `evaluate` gives it).
+            s = np.where(worst > 0, worst, 1.0) * (1.0 + SCALE_MARGIN)
+            self._note(d.sum(axis=1) * s, excess <= 0.0, d * s[:, None])
+        else:
+            self._note(d.sum(axis=1), (worst <= 1.0 + FEASIBILITY_TOL) & (excess <= 0.0), d)
+        return r, excess
+
     def constraints(self, dt: ArrayLike) -> FloatArray:
         g = super().constraints(dt)
         n = self.limits.n_joints
@@ -217,6 +231,7 @@ class RecordingProblem(TimingProblem):
         """JSON-ready record: evaluations, best feasible T, time to target, the trace."""
         return {
             "evaluations": self.recorded,
+            "problem_evaluations": int(self.evaluations),
             "best_feasible_time": None if math.isinf(self.best_time) else self.best_time,
             "target": None if math.isinf(self.target) else self.target,
             "evals_to_target": None if self.hit is None else self.hit[0],

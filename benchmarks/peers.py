@@ -471,7 +471,8 @@ def _time_to_target(s: dict[str, Any], target: float) -> tuple[dict[str, float |
 
     From the successful seeds when there are any. A peer whose final points miss the exact
     check only by rounding (median final T within the target, no success) is credited with
-    its whole run instead: it returns its answer only at the end.
+    its whole run instead: it returns its answer only at the end. A peer that never reached
+    the target is credited with its whole run too, a lower bound on its time to target.
     """
     if s["success"]:
         return {
@@ -486,7 +487,14 @@ def _time_to_target(s: dict[str, Any], target: float) -> tuple[dict[str, float |
             "cpu": s["median_cpu_time"],
             "evals": s["median_evaluations"],
         }, "whole run (final point fails the exact check)"
-    return {"wall": None, "cpu": None, "evals": None}, "never reached the target"
+    if s["runs"]:
+        # Never there within the budget: the whole run is a lower bound on its time.
+        return {
+            "wall": s["median_wall_time"],
+            "cpu": s["median_cpu_time"],
+            "evals": s["median_evaluations"],
+        }, "lower bound (never reached the target within the budget)"
+    return {"wall": None, "cpu": None, "evals": None}, "no runs"
 
 
 def _label(peer: str, default: str) -> str:
@@ -516,7 +524,8 @@ def _goals(data: dict[str, Any]) -> dict[str, Any]:
             and g["worst_final_gap"] <= GOALS["final_gap"]
         )
         target = data["config"]["target"][spline]
-        mine, _ = _time_to_target(d, target)
+        mine, my_how = _time_to_target(d, target)
+        g["default_measure"] = my_how
         for key, peer in (("vs_slsqp", "scipy-slsqp"), ("vs_pygmo", "pygmo-ihs")):
             p = summ.get(peer)
             if p is None:
@@ -530,7 +539,12 @@ def _goals(data: dict[str, Any]) -> dict[str, Any]:
                 "peer_success": p["success"],
                 "peer_measure": how,
             }
-            g[key]["met"] = bool(g[key]["wall"] is not None and g[key]["wall"] >= GOALS[key])
+            # Only a real time to target of the default method can meet a goal.
+            g[key]["met"] = bool(
+                my_how == "time to target"
+                and g[key]["wall"] is not None
+                and g[key]["wall"] >= GOALS[key]
+            )
         out[spline] = g
     return out
 
@@ -591,9 +605,14 @@ def build_markdown(data: dict[str, Any]) -> str:
                     continue
                 r = g[key]
                 note = " (+)" if r["peer_measure"].startswith("whole run") else ""
+                bound = ">= " if r["peer_measure"].startswith("lower bound") else ""
+                if g["default_measure"] != "time to target":
+                    bound = ""
+                    note += " (default never reached the target)"
                 rows.append([
                     spline, f"time to target: {peer} / {default}{note}", f">= {r['goal']:g}",
-                    C.fmt_sig(r["wall"]), C.fmt_sig(r["cpu"]), C.fmt_sig(r["evals"]),
+                    *(bound + C.fmt_sig(r[k]) if r[k] is not None else "-"
+                      for k in ("wall", "cpu", "evals")),
                     "yes" if r["met"] else "**no**",
                 ])
             rows.append([
@@ -615,8 +634,8 @@ def build_markdown(data: dict[str, Any]) -> str:
             "Ratios > 1: the default method is faster. (+) the peer never passed the exact "
             "check (its final points break a limit by more than 1e-9 relative, see "
             "`max_ratio` in peers.json) although its final T is within the target: its whole "
-            "run time stands in for its time to target. A missing ratio: the default method "
-            "or the peer never reached the target.",
+            "run time stands in for its time to target. \">=\": the peer never reached the "
+            "target within the budget; its whole run gives a lower bound on the ratio.",
             "",
         ]
     ctx = data.get("context")

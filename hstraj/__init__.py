@@ -17,14 +17,14 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from hstraj._version import __version__
-from hstraj.case import Case, bundled_case_path, load_case
+from hstraj.case import Case, bundled_case_path, bundled_robot_path, load_case
 from hstraj.errors import HstrajError
 from hstraj.limits import Boundary, Limits
 
 if TYPE_CHECKING:
     from hstraj.animation import export_html
-    from hstraj.ik import solve_ik
-    from hstraj.planner import PlanResult, plan
+    from hstraj.ik import pose_from_xyz_rpy, solve_ik
+    from hstraj.planner import PlanResult, plan, plan_joints
     from hstraj.plotting import plot_profiles
     from hstraj.robot import Robot, load_robot
     from hstraj.spline import interpolate
@@ -40,18 +40,23 @@ __all__ = [
     "Trajectory",
     "__version__",
     "bundled_case_path",
+    "bundled_robot_path",
     "export_html",
     "interpolate",
     "load_case",
     "load_robot",
     "plan",
+    "plan_joints",
     "plot_profiles",
+    "pose_from_xyz_rpy",
     "solve_ik",
 ]
 
 _LAZY = {
     "export_html": "hstraj.animation",
     "solve_ik": "hstraj.ik",
+    "pose_from_xyz_rpy": "hstraj.ik",
+    "plan_joints": "hstraj.planner",
     "PlanResult": "hstraj.planner",
     "plan": "hstraj.planner",
     "plot_profiles": "hstraj.plotting",

@@ -137,6 +137,15 @@ def bundled_case_path(name: str = "qh165_spot_weld") -> Path:
     return path
 
 
+def bundled_robot_path(name: str = "qh165") -> Path:
+    """Path of a robot URDF shipped inside the package (``hstraj/data/robots/NAME.urdf``)."""
+    path = DATA_DIR / "robots" / f"{name}.urdf"
+    if not path.is_file():
+        shipped = sorted(p.stem for p in (DATA_DIR / "robots").glob("*.urdf"))
+        raise CaseError(f"no bundled robot '{name}'; bundled robots: {', '.join(shipped)}")
+    return path
+
+
 def load_case(path: str | Path) -> Case:
     """Read and check a TOML case file.
 

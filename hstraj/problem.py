@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hstraj.errors import PlanningError
+from hstraj.errors import PlanningError, SplineError
 from hstraj.limits import Boundary, Limits
 from hstraj.spline import PeakEvaluator
 
@@ -128,12 +128,21 @@ class TimingProblem:
 
         Both are made feasible by time scaling (rest to rest) or, otherwise, by doubling
         until they are, so the box always holds feasible candidates with room around them.
+        A shape the spline cannot evaluate (too disparate intervals) is left out; the bounds
+        are at least twice the lower bounds (a path that barely moves is feasible at once).
         """
         shapes = np.stack([self.lower, np.full(self.n_vars, self.lower.mean())])
         feas = np.stack([self._feasible_stretch(s) for s in shapes])
-        return 2.0 * feas.max(axis=0)
+        ok = np.all(np.isfinite(feas), axis=1)
+        if not ok.any():
+            raise PlanningError(
+                "found no feasible timing even with intervals stretched 2^60 times; check that "
+                "the boundary velocities and accelerations are within the limits"
+            )
+        return 2.0 * np.maximum(feas[ok].max(axis=0), self.lower)
 
     def _feasible_stretch(self, shape: FloatArray) -> FloatArray:
+        """The shape made feasible (m,) [s], or inf where no stretch of it is."""
         if self.boundary is None or self.boundary.is_rest:
             return shape * self.scale_factors(shape[None, :])[0]
         dt = shape.copy()
@@ -141,10 +150,7 @@ class TimingProblem:
             if self.raw(dt[None, :]).feasible[0]:
                 return dt
             dt *= 2.0
-        raise PlanningError(
-            "found no feasible timing even with intervals stretched 2^60 times; check that the "
-            "boundary velocities and accelerations are within the limits"
-        )
+        return np.full_like(shape, np.inf)
 
     @property
     def bounds(self) -> FloatArray:
@@ -152,6 +158,35 @@ class TimingProblem:
         return np.column_stack([self.lower, self.upper])
 
     # -- evaluation ------------------------------------------------------------------------
+    def _peaks(self, dt: FloatArray, *, per_segment: bool = False) -> dict[str, FloatArray]:
+        """Exact peaks of candidates dt (B, m), like `PeakEvaluator.peaks_batch`.
+
+        A candidate the spline refuses (an ill-conditioned system, overflowing peaks) gets
+        infinite peaks, so it ranks as infeasible instead of ending the whole run.
+        """
+        if dt.ndim != 2 or dt.shape[1] != self.n_vars:
+            raise PlanningError(f"candidates must have shape (B, {self.n_vars}), got {dt.shape}")
+        try:
+            return dict(self.evaluator.peaks_batch(dt, per_segment=per_segment))
+        except SplineError:
+            pass
+        n, m = self.limits.n_joints, self.n_vars
+        shape = (n,) if not per_segment else (m, n)
+        out = {
+            "position_min": np.full((dt.shape[0], n), -np.inf),
+            "position_max": np.full((dt.shape[0], n), np.inf),
+        }
+        for key in ("velocity", "acceleration", "jerk"):
+            out[key] = np.full((dt.shape[0], *shape), np.inf)
+        for b, row in enumerate(dt):
+            try:
+                pk = self.evaluator.peaks_batch(row[None, :], per_segment=per_segment)
+            except SplineError:
+                continue
+            for key, value in pk.items():
+                out[key][b] = value[0]
+        return out
+
     def raw(self, dt: ArrayLike) -> Evaluation:
         """Peaks of candidates taken as they are, no scaling.
 
@@ -159,7 +194,7 @@ class TimingProblem:
             dt: intervals (B, m) [s].
         """
         dt = np.atleast_2d(np.asarray(dt, dtype=float))
-        pk = self.evaluator.peaks_batch(dt)
+        pk = self._peaks(dt)
         self.evaluations += dt.shape[0]
         lim = self.limits
         ratio = np.maximum.reduce(
@@ -184,7 +219,7 @@ class TimingProblem:
     def scale_factors(self, shape: ArrayLike) -> FloatArray:
         """Time-scaling factor s* of each candidate (B,) that makes it touch its limits."""
         shape = np.atleast_2d(np.asarray(shape, dtype=float))
-        pk = self.evaluator.peaks_batch(shape)
+        pk = self._peaks(shape)
         self.evaluations += shape.shape[0]
         return _scale_from_peaks(pk, self.limits)
 
@@ -198,7 +233,7 @@ class TimingProblem:
         x = np.atleast_2d(np.asarray(x, dtype=float))
         if self.limit_mode == "penalty":
             return self.raw(x)
-        pk = self.evaluator.peaks_batch(x)
+        pk = self._peaks(x)
         self.evaluations += x.shape[0]
         s = _scale_from_peaks(pk, self.limits) * (1.0 + SCALE_MARGIN)
         dt = x * s[:, None]
@@ -242,7 +277,7 @@ class TimingProblem:
         margins to the lower and upper joint bounds [rad] (0 where unbounded).
         """
         dt = np.asarray(dt, dtype=float)[None, :]
-        pk = self.evaluator.peaks_batch(dt)
+        pk = self._peaks(dt)
         self.evaluations += 1
         lim = self.limits
         parts = [
@@ -255,7 +290,9 @@ class TimingProblem:
         hi = lim.position_upper if lim.position_upper is not None else np.full(n, np.inf)
         parts.append(np.nan_to_num(pk["position_min"][0] - lo, posinf=0.0))
         parts.append(np.nan_to_num(hi - pk["position_max"][0], posinf=0.0))
-        return np.concatenate(parts)
+        # A candidate the spline refused has infinite peaks: a large, finite violation
+        # keeps SLSQP's arithmetic finite.
+        return np.maximum(np.nan_to_num(np.concatenate(parts), nan=-1e12), -1e12)
 
     def segment_ratios(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Tightest limit of every segment, on the time-scaling scale.
@@ -271,7 +308,7 @@ class TimingProblem:
             r (B, m) [-] and the position excess (B,) [rad] (>= 0; 0 is within range).
         """
         dt = np.atleast_2d(np.asarray(dt, dtype=float))
-        pk = self.evaluator.peaks_batch(dt, per_segment=True)
+        pk = self._peaks(dt, per_segment=True)
         self.evaluations += dt.shape[0]
         lim = self.limits
         r = np.maximum.reduce(

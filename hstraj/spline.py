@@ -13,16 +13,19 @@ Two routes build the same spline:
   Hermite form the remaining conditions are ``C^2`` (cubic) or ``C^3, C^4`` (quintic)
   continuity at the interior knots. That system is symmetric positive definite (it is the
   stationarity condition of ``integral (q^((p+1)/2))^2 dt``), tridiagonal or of bandwidth 3,
-  and the same for every joint, so one LAPACK call solves every joint of every candidate of
-  a batch at once (the batch is stacked block-diagonally into one banded system).
+  and the same for every joint, so one LAPACK call (``dptsv`` / ``dpbsv``) solves every
+  joint of every candidate of a batch at once (the batch is stacked block-diagonally into
+  one banded system). The segment polynomials then follow in closed form.
 
 Peaks are exact, not sampled: on each segment the derivative of interest is a polynomial, so
 its extremes lie at the segment ends or at real roots of the next derivative. Roots of
 polynomials of degree <= 2 are closed form; roots of the cubic acceleration and quartic
 velocity of a quintic are found by Newton's method on sub-intervals where the function is
 monotone and of one convexity (split at the roots of its first and second derivative, which
-are known from the step before), started from the Fourier end point, so that each iteration
-stays inside its bracket and converges monotonically.
+are known from the step before), so that the iterates stay in their bracket and converge
+monotonically (see ``_newton``). Everything is vectorised over candidates, segments and
+joints; the only Python loops run over Newton iterations (and, in ``interpolate``, over the
+one or two boundary derivative orders).
 """
 
 from __future__ import annotations
@@ -60,12 +63,10 @@ _EVAL_NOISE = 16.0 * np.finfo(float).eps
 # Segments (joints x intervals x candidates) per chunk of a batch: keeps temporaries small.
 _CHUNK_SEGMENTS = 4096
 _NEWTON_MAX_ITER = 80
-# Roots still unconverged when at most this many are left finish one by one.
-_SCALAR_TAIL = 8
 # Newton stops once its estimate of the remaining change of the peak value, before the last
 # step, is below this fraction of the value's variation over the bracket (after the step the
 # error is about the square of that for simple roots).
-_NEWTON_RTOL = 1e-12
+_NEWTON_RTOL = 1e-10
 
 
 # --------------------------------------------------------------------------------------------
@@ -312,7 +313,8 @@ def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
             f"points), got {arr.shape}"
         )
     arr = arr.reshape(-1, m)
-    if not (arr.min() > 0.0 and arr.max() < np.inf):  # False for NaN too
+    low, high = np.minimum.reduce(arr, axis=None), np.maximum.reduce(arr, axis=None)
+    if not (low > 0.0 and high < np.inf):  # False for NaN too
         bad_rows = ~((arr > 0.0) & (arr < np.inf)).all(axis=1)
         raise SplineError(
             "dt must hold finite durations > 0 [s]" + _bad_rows_message(bad_rows, batched)
@@ -407,6 +409,7 @@ _CUBIC_HERMITE = np.array(
     ]
 )
 _RANGE = np.arange(8, dtype=float)
+_COLUMN = _RANGE[:, None]
 _RHS_LEFT = np.array([360.0, -60.0])
 _RHS_RIGHT = np.array([360.0, 60.0])
 
@@ -503,7 +506,7 @@ class _Hermite:
             )
         # Pivots of the Jacobi-scaled matrix, u_jj^2 / a_jj: 1 / min pivot bounds its 2-norm
         # condition number from below.
-        estimate = 1.0 / (factor[3] * factor[3] / diag).reshape(bsz, -1).min(axis=1)
+        estimate = 1.0 / np.minimum.reduce((factor[3] * factor[3] / diag).reshape(bsz, -1), axis=1)
         if not (estimate <= _PIVOT_LIMIT).all():
             bad = ~(estimate <= _PIVOT_LIMIT)
             raise SplineError(
@@ -548,14 +551,21 @@ def _clip01(x: FloatArray) -> FloatArray:
 
 
 def _horner(c: FloatArray, x: FloatArray) -> FloatArray:
-    """Row-wise polynomial values: ``sum_k c[r, k] x[r, ...]^k`` for c (R, d + 1), x (R, P)."""
-    deg = c.shape[1] - 1
-    out = c[:, deg : deg + 1] * x
-    out += c[:, deg - 1 : deg]
+    """Polynomial values ``sum_k c[k, r] x[..., r]^k`` for c (d + 1, R), x (P, R) -> (P, R)."""
+    deg = c.shape[0] - 1
+    out = c[deg] * x
+    out += c[deg - 1]
     for k in range(deg - 2, -1, -1):
         out *= x
-        out += c[:, k : k + 1]
+        out += c[k]
     return out
+
+
+def _polyval_rows(c: FloatArray, x: FloatArray) -> FloatArray:
+    """``sum_k c[r, k] x[r]^k`` for coefficient rows c (R, d + 1) and x (R,)."""
+    if x.size > 256:  # long arrays: Horner streams columns, cheaper than powers
+        return _horner(np.ascontiguousarray(c.T), x[None, :])[0]
+    return _vecdot(x[:, None] ** _RANGE[: c.shape[1]], c)
 
 
 def _value_and_slope(c2: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -582,29 +592,21 @@ if hasattr(np, "vecdot"):  # numpy >= 2.0
 
 
 def _newton(
-    c: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    flo: FloatArray,
-    fhi: FloatArray,
-    curvature: FloatArray,
+    c: FloatArray, lo: FloatArray, hi: FloatArray, flo: FloatArray, fhi: FloatArray
 ) -> FloatArray:
     """The root of f (coefficient rows c (R, d + 1)) in each bracket [lo, hi], flo * fhi < 0.
 
-    On each bracket f has one convexity (``curvature`` has the sign of f'') and exactly one
-    root. From a point on the Fourier side of the root (where f f'' > 0) Newton's iterates
-    stay on that side and converge monotonically, whether or not f is monotone on the whole
-    bracket. The first iterate is the chord point: where f' there points along the bracket's
-    change (always, for a monotone f), its Newton step lands on the Fourier side, or beyond
+    On each bracket f is monotone and of one convexity. The first iterate is the chord point
+    and its Newton step lands on the Fourier side of the root (where f f'' > 0), or beyond
     the bracket and is clipped to the bracket end on that side, because the tangent of a
-    convex function lies below it; otherwise the Fourier end point is used. Iterates are
-    clipped to the bracket against rounding.
+    convex function lies below it; from there Newton's iterates stay on that side and
+    converge monotonically. Iterates are clipped to the bracket against rounding.
 
     The root is wanted for the value of the antiderivative F there (a peak of F), so an entry
     stops once the Newton estimate of the remaining change of F, ``|f * step|``, is below
     ``_NEWTON_RTOL`` of F's variation over the bracket; simple roots take a few iterations
     and near-multiple roots (where F is flat) stop before the root itself is resolved.
-    Unfinished entries go on alone.
+    Unfinished entries go on alone once they are at most half.
     """
     deg = c.shape[1] - 1
     c2 = np.empty((c.shape[0], 2, deg + 1))
@@ -612,10 +614,7 @@ def _newton(
     c2[:, 1, :deg] = c[:, 1:] * _RANGE[1 : deg + 1]
     c2[:, 1, deg] = 0.0
     width = hi - lo
-    x = lo - flo * width / (fhi - flo)
-    f, slope = _value_and_slope(c2, x)
-    fourier = np.where(flo * curvature > 0.0, lo, hi)
-    x = np.where(slope * (fhi - flo) > 0.0, np.fmin(np.fmax(x - f / slope, lo), hi), fourier)
+    x = lo - flo * width / (fhi - flo)  # chord point
     tol = _NEWTON_RTOL * np.fmax(np.abs(flo), np.abs(fhi)) * width
     result = x
     active: NDArray[np.intp] | None = None
@@ -623,7 +622,7 @@ def _newton(
         f, slope = _value_and_slope(c2, x)
         step = f / slope
         x = np.fmin(np.fmax(x - step, lo), hi)
-        if it < 1:
+        if it < 2:  # the chord step, then at least one monotone step
             continue
         done = np.abs(f * step) <= tol
         if active is None:
@@ -636,50 +635,17 @@ def _newton(
         if left <= done.size // 2:
             keep = np.flatnonzero(~done)
             active = keep if active is None else active[keep]
-            if left <= _SCALAR_TAIL:
-                # A few slow roots left: whole-array steps no longer pay for themselves.
-                for i, k in zip(active.tolist(), keep.tolist(), strict=True):
-                    result[i] = _newton_scalar(
-                        c2[k].tolist(), x[k], lo[k], hi[k], flo[k], tol[k]
-                    )
-                break
-            x, lo, hi, flo, tol, c2 = x[keep], lo[keep], hi[keep], flo[keep], tol[keep], c2[keep]
+            x, lo, hi, tol, c2 = x[keep], lo[keep], hi[keep], tol[keep], c2[keep]
     return result
 
 
-def _newton_scalar(
-    c2: list[list[float]], x: float, lo: float, hi: float, flo: float, tol: float
-) -> float:
-    """Safeguarded Newton for one root: bisection whenever a step leaves the bracket."""
-    coef, dcoef = c2
-    for _ in range(_NEWTON_MAX_ITER):
-        f = 0.0
-        slope = 0.0
-        for a, b in zip(reversed(coef), reversed(dcoef), strict=True):
-            f = f * x + a
-            slope = slope * x + b
-        if f == 0.0:
-            return x
-        if (f > 0.0) == (flo > 0.0):
-            lo = x
-        else:
-            hi = x
-        new = x - f / slope if slope != 0.0 else lo - 1.0
-        if not lo < new < hi:
-            new = 0.5 * (lo + hi)
-        if abs(f * (x - new)) <= tol or new in (lo, hi):
-            return new
-        x = new
-    return x
-
-
 def _cubic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
-    """Extremes of cubic segments, normalized units; cp (R, 4), rows grouped by ``groups``.
+    """Extremes of cubic segments, normalized units; cp (4, R), segments grouped by ``groups``.
 
     Returns position min and max per group, and |velocity|, |acceleration|, |jerk| maxima
-    per row (segment), all in the normalized variable tau.
+    per segment, all in the normalized variable tau.
     """
-    d1, d2, d3 = cp[:, 1], cp[:, 2], cp[:, 3]
+    d1, d2, d3 = cp[1], cp[2], cp[3]
     jerk = np.abs(6.0 * d3)  # constant per segment
     a_start = 2.0 * d2
     acc = np.fmax(np.abs(a_start), np.abs(a_start + 6.0 * d3))  # linear: the ends
@@ -693,28 +659,29 @@ def _cubic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
     # Position: the ends and the real roots of the velocity (stable quadratic formula).
     sq = np.sqrt(c1 * c1 - 4.0 * c2 * d1)
     big = -0.5 * (c1 + np.copysign(sq, c1))
-    pts = np.empty((cp.shape[0], 4))
-    pts[:, 0] = 0.0
-    pts[:, 1] = 1.0
-    pts[:, 2] = _clip01(big / c2)
-    pts[:, 3] = _clip01(d1 / big)
-    pos = _horner(cp, pts).reshape(groups, -1)
-    return pos.min(axis=1), pos.max(axis=1), vel, acc, jerk
+    pts = np.empty((4, cp.shape[1]))
+    pts[0] = 0.0
+    pts[1] = 1.0
+    pts[2] = _clip01(big / c2)
+    pts[3] = _clip01(d1 / big)
+    pos = _horner(cp, pts)
+    pmin = np.minimum.reduce(np.minimum.reduce(pos).reshape(groups, -1), axis=1)
+    pmax = np.maximum.reduce(np.maximum.reduce(pos).reshape(groups, -1), axis=1)
+    return pmin, pmax, vel, acc, jerk
 
 
 def _quintic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
-    """Extremes of quintic segments, normalized units; cp (R, 6), rows grouped by ``groups``.
+    """Extremes of quintic segments, normalized units; cp (6, R), segments grouped by ``groups``.
 
     Returns position min and max per group, and |velocity|, |acceleration|, |jerk| maxima
-    per row (segment), all in the normalized variable tau.
+    per segment, all in the normalized variable tau.
     """
-    n_rows = cp.shape[0]
-    per_group = n_rows // groups
-    cv = cp[:, 1:] * _RANGE[1:6]  # velocity coefficients (R, 5)
-    ca = np.zeros((n_rows, 5))  # acceleration, padded to the velocity's degree
-    ca[:, :4] = cv[:, 1:] * _RANGE[1:5]
-    cj = ca[:, 1:4] * _RANGE[1:4]  # jerk (R, 3)
-    j0, j1, j2 = cj[:, 0], cj[:, 1], cj[:, 2]
+    n_seg = cp.shape[1]
+    per_group = n_seg // groups
+    cv = cp[1:] * _COLUMN[1:6]  # velocity coefficients (5, R)
+    ca = cv[1:] * _COLUMN[1:5]  # acceleration (4, R)
+    cj = ca[1:] * _COLUMN[1:4]  # jerk (3, R)
+    j0, j1, j2 = cj
     ts = _clip01(-0.5 * j1 / j2)  # snap root: jerk extreme, acceleration inflection
     sq = np.sqrt(j1 * j1 - 4.0 * j2 * j0)  # jerk roots: acceleration extremes
     big = -0.5 * (j1 + np.copysign(sq, j1))
@@ -723,91 +690,51 @@ def _quintic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
     lo12 = np.fmin(r1, r2)
     hi12 = np.fmax(r1, r2)
     mid = np.fmax(lo12, ts)
-    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1 (sorted snap and jerk roots). On each piece the
-    # acceleration is monotone and of one convexity and the velocity of one convexity
-    # (jerk of one sign); every jerk and acceleration extreme is a breakpoint.
-    bp = np.empty((n_rows, 5))
-    bp[:, 0] = 0.0
-    bp[:, 4] = 1.0
-    np.fmin(lo12, ts, out=bp[:, 1])
-    np.fmin(mid, hi12, out=bp[:, 2])
-    np.fmax(mid, hi12, out=bp[:, 3])
-    jv = _horner(cj, bp)
-    jerk = np.abs(jv).max(axis=1)
-    av = _horner(ca[:, :4], bp)
-    acc = np.abs(av).max(axis=1)
-    vb = _horner(cv, bp)
+    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1 (sorted snap and jerk roots): on each piece the
+    # acceleration is monotone and of one convexity; every jerk and acceleration extreme is
+    # a breakpoint.
+    bp = np.empty((5, n_seg))
+    bp[0] = 0.0
+    bp[4] = 1.0
+    np.fmin(lo12, ts, out=bp[1])
+    np.fmin(mid, hi12, out=bp[2])
+    np.fmax(mid, hi12, out=bp[3])
+    jerk = np.maximum.reduce(np.abs(_horner(cj, bp)))
+    av = _horner(ca, bp)
+    acc = np.maximum.reduce(np.abs(av))
     # Values within the rounding of their evaluation count as zero: a rest-to-rest end gives
     # A(1) ~ 1e-16 instead of 0, whose spurious sign change would be a triple root.
-    av[np.abs(av) <= (_EVAL_NOISE * np.abs(ca).sum(axis=1))[:, None]] = 0.0
-    vnoise = (_EVAL_NOISE * np.abs(cv).sum(axis=1))[:, None]
-    vb[np.abs(vb) <= vnoise] = 0.0
-    lo, hi = bp[:, :-1], bp[:, 1:]
-    # One Newton run finds, per piece, the acceleration root if the acceleration changes
-    # sign (a velocity extreme) and the velocity root if the velocity changes sign (a
-    # position extreme; one root at most, the velocity being of one convexity).
-    a_flat = np.flatnonzero(av[:, :-1] * av[:, 1:] < 0.0)
-    v_flat = np.flatnonzero(vb[:, :-1] * vb[:, 1:] < 0.0)
-    n_a = a_flat.size
-    flat = np.concatenate((a_flat, v_flat))
-    roots = lo.copy()  # where a piece has no acceleration root: its start (a breakpoint)
-    x_v = np.empty(0)
-    if flat.size:
-        seg = flat >> 2
-        fv = np.concatenate((av[:, :-1].ravel()[a_flat], vb[:, :-1].ravel()[v_flat]))
-        fh = np.concatenate((av[:, 1:].ravel()[a_flat], vb[:, 1:].ravel()[v_flat]))
-        plo = lo.ravel()[flat]
-        phi = hi.ravel()[flat]
-        coef = np.concatenate((ca[seg[:n_a]], cv[seg[n_a:]]))
-        # Sign of f'': snap (the acceleration's) at mid-piece; jerk (the velocity's) from
-        # its values at the piece ends, which share one sign.
-        snap = cj[seg[:n_a], 1] + cj[seg[:n_a], 2] * (plo[:n_a] + phi[:n_a])
-        jsum = (jv[:, :-1] + jv[:, 1:]).ravel()[v_flat]
-        x = _newton(coef, plo, phi, fv, fh, np.concatenate((snap, jsum)))
-        roots.ravel()[a_flat] = x[:n_a]
-        x_v = x[n_a:]
-    # Merged breakpoints, sorted by construction (b0 <= root0 <= b1 <= ... <= b4): every
-    # velocity extreme is one of them.
-    bp9 = np.empty((n_rows, 9))
-    bp9[:, 0::2] = bp
-    bp9[:, 1::2] = roots
-    vv = _horner(cv, bp9)
-    vel = np.abs(vv).max(axis=1)
-    vv[np.abs(vv) <= vnoise] = 0.0
-    # Position extremes: the via points, the velocity roots found above, velocity zeros at
-    # breakpoints, and pairs of roots around a velocity extreme of the other sign than the
-    # piece's ends (a reversal inside the piece).
-    ends = np.empty((n_rows, 2))
-    ends[:, 0] = cp[:, 0]
-    ends[:, 1] = cp.sum(axis=1)
-    ends = ends.reshape(groups, -1)
-    pmin = ends.min(axis=1)
-    pmax = ends.max(axis=1)
-    zero = np.flatnonzero(vv[:, 1:-1] == 0.0)
-    both = vv[:, 0:-2:2] * vv[:, 1:-1:2] < 0.0  # b_i to root_i
-    both &= vv[:, 1:-1:2] * vv[:, 2::2] < 0.0  # and root_i to b_{i+1}: two roots
-    pair = np.flatnonzero(both)
-    if pair.size:
-        sub = np.concatenate((2 * pair, 2 * pair + 1))  # the two halves in bp9's pieces
-        sub_lo = bp9[:, :-1].ravel()[sub]
-        sub_hi = bp9[:, 1:].ravel()[sub]
-        psub = sub >> 3
-        jsub = cj[psub, 0] + cj[psub, 1] * 0.5 * (sub_lo + sub_hi)
-        jsub += cj[psub, 2] * (0.5 * (sub_lo + sub_hi)) ** 2
-        x2 = _newton(
-            cv[psub], sub_lo, sub_hi, vv[:, :-1].ravel()[sub], vv[:, 1:].ravel()[sub], jsub
+    av[np.abs(av) <= _EVAL_NOISE * np.add.reduce(np.abs(ca))] = 0.0
+    # Acceleration roots, one per piece with a sign change: the velocity extremes.
+    roots = bp[:-1].copy()  # where a piece has no root: its start (a breakpoint)
+    piece, seg = np.nonzero(av[:-1] * av[1:] < 0.0)
+    if seg.size:
+        roots[piece, seg] = _newton(
+            ca.T[seg], bp[piece, seg], bp[piece + 1, seg], av[piece, seg], av[piece + 1, seg]
         )
-    if v_flat.size or zero.size or pair.size:
-        segs = [v_flat >> 2]
-        xs = [x_v]
-        if zero.size:
-            segs.append(zero // 7)
-            xs.append(bp9[:, 1:-1].ravel()[zero])
-        if pair.size:
-            segs.append(psub)
-            xs.append(x2)
-        seg = np.concatenate(segs)
-        pv = _horner(cp[seg], np.concatenate(xs)[:, None])[:, 0]
+    # Merged breakpoints, sorted by construction (b0 <= root0 <= b1 <= ... <= b4): on each
+    # piece the velocity is monotone (split at acceleration roots) and of one convexity
+    # (split at jerk roots), and every velocity extreme is a breakpoint.
+    bp9 = np.empty((9, n_seg))
+    bp9[0::2] = bp
+    bp9[1::2] = roots
+    vv = _horner(cv, bp9)
+    vel = np.maximum.reduce(np.abs(vv))
+    vv[np.abs(vv) <= _EVAL_NOISE * np.add.reduce(np.abs(cv))] = 0.0
+    # Position extremes: the via points, the velocity roots and velocity zeros at breakpoints.
+    p_end = np.add.reduce(cp)
+    pmin = np.minimum.reduce(np.fmin(cp[0], p_end).reshape(groups, per_group), axis=1)
+    pmax = np.maximum.reduce(np.fmax(cp[0], p_end).reshape(groups, per_group), axis=1)
+    piece, seg = np.nonzero(vv[:-1] * vv[1:] < 0.0)
+    zpiece, zseg = np.nonzero(vv[1:-1] == 0.0)  # a root exactly at an interior breakpoint
+    if seg.size or zseg.size:
+        x = _newton(
+            cv.T[seg], bp9[piece, seg], bp9[piece + 1, seg], vv[piece, seg], vv[piece + 1, seg]
+        )
+        if zseg.size:
+            seg = np.concatenate((seg, zseg))
+            x = np.concatenate((x, bp9[zpiece + 1, zseg]))
+        pv = _polyval_rows(cp.T[seg], x)
         grp = seg // per_group
         np.minimum.at(pmin, grp, pv)
         np.maximum.at(pmax, grp, pv)
@@ -830,7 +757,7 @@ def _peaks_from_coefficients(
         each (n, B), or (n, B, m) with ``per_segment``.
     """
     n, bsz, m, k = cp.shape
-    flat = cp.reshape(-1, k)
+    flat = np.ascontiguousarray(cp.reshape(-1, k).T)  # (p + 1, segments)
     kernel = _quintic_peaks if k == 6 else _cubic_peaks
     pmin, pmax, vel, acc, jerk = kernel(flat, n * bsz)
     g = 1.0 / dt
@@ -840,7 +767,7 @@ def _peaks_from_coefficients(
     acc = acc.reshape(shape) * g2
     jerk = jerk.reshape(shape) * (g2 * g)
     if not per_segment:
-        vel, acc, jerk = vel.max(axis=-1), acc.max(axis=-1), jerk.max(axis=-1)
+        vel, acc, jerk = (np.maximum.reduce(a, axis=-1) for a in (vel, acc, jerk))
     return pmin.reshape(n, bsz), pmax.reshape(n, bsz), vel, acc, jerk
 
 

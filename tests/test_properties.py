@@ -30,6 +30,7 @@ import math
 import os
 import tempfile
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -42,9 +43,8 @@ from scipy.interpolate import BSpline, make_interp_spline
 from scipy.optimize import minimize_scalar
 
 from hstraj.limits import Limits
-from hstraj.planner import PlanResult, plan_joints
+from hstraj.planner import METHODS, PlanResult, plan_joints
 
-METHODS = ("nhs", "ihs", "hs", "sqp")
 SPLINES = {"cubic": 3, "quintic": 5}
 RATIO_TOL = 1e-9  # the issue's bound: peak / limit <= 1 + 1e-9
 VIA_TOL = 1e-9  # [rad]
@@ -205,6 +205,181 @@ def exact_extremes(
     return lo, hi
 
 
+class ExtendedReference:
+    """The interpolating spline rebuilt in extended precision (np.longdouble), Hermite form.
+
+    Independent of hstraj.spline: on segment i, q is the polynomial of degree p in
+    tau = (t - t_i) / h_i that takes the via points and the (unknown) knot derivatives of
+    orders 1..r (r = 1 cubic, 2 quintic) at both ends; the unknowns solve the continuity of
+    the derivatives of orders r + 1 .. p - 1 at the interior knots (C2 cubic, C4 quintic,
+    which with Eq. (6)-(9) is the same unique spline), rest to rest at both ends. The dense
+    system is solved by Gaussian elimination with partial pivoting in 64-bit-mantissa
+    arithmetic; the peaks are exact: segment ends and the real roots of the next derivative.
+    scipy's B-spline form cannot serve for this: where intervals are very disparate its
+    high derivatives lose digits to differences of nearly equal control points (seen:
+    2e-8 relative on a jerk peak), above the 1e-9 the issue asks for.
+    """
+
+    def __init__(self, via_times: NDArray[np.float64], q_via: NDArray[np.float64], degree: int):
+        ld = np.longdouble
+        p, r = degree, (degree - 1) // 2
+        self.p = p
+        self.t = np.asarray(via_times, dtype=ld)
+        h = np.diff(self.t)
+        m, n = h.shape[0], q_via.shape[1]
+        self.h = h
+        # E maps power coefficients c_0..c_p to [f(0), f'(0) .. f^(r)(0), f(1) .. f^(r)(1)]
+        # (tau derivatives); its inverse is exact in rationals.
+        rows = []
+        for at in (0, 1):
+            for o in range(r + 1):
+                rows.append([_dcoef(k, o) * (at ** (k - o) if k >= o else 0) for k in range(p + 1)])
+        einv = _rational_inverse(rows)
+        self.einv = np.array([[ld(x.numerator) / ld(x.denominator) for x in row] for row in einv])
+        n_unk = r * (m - 1)
+        qv = np.asarray(q_via, dtype=ld)
+        # data of segment i (tau units): [q_i, h q'_i, h^2 q''_i.., q_i+1, h q'_i+1, ..]
+        coef = np.zeros((m, n, p + 1), dtype=ld)
+        if n_unk:
+            a_mat = np.zeros((n_unk, n_unk), dtype=ld)
+            b_vec = np.zeros((n_unk, n), dtype=ld)
+            row = 0
+            for k in range(1, m):  # interior knot k: segment k-1 (tau=1) meets segment k (0)
+                for o in range(r + 1, p):
+                    for seg, tau, sign in ((k - 1, 1, 1.0), (k, 0, -1.0)):
+                        # d^o/dt^o of segment seg at tau, as a row over its Hermite data
+                        deriv = np.array(
+                            [_dcoef(c, o) * (tau ** (c - o) if c >= o else 0)
+                             for c in range(p + 1)],
+                            dtype=ld,
+                        )
+                        weights = (deriv @ self.einv) * (sign / h[seg] ** o)
+                        for slot, w in enumerate(weights):
+                            end, order = divmod(slot, r + 1)
+                            knot = seg + end
+                            value = w * h[seg] ** order
+                            if order == 0:
+                                b_vec[row] -= value * qv[knot]
+                            elif 0 < knot < m:  # end knots: rest, zero
+                                a_mat[row, (knot - 1) * r + order - 1] += value
+                    row += 1
+            unknown = _solve(a_mat, b_vec)  # (n_unk, n)
+        knot_d = np.zeros((m + 1, r, n), dtype=ld)
+        if n_unk:
+            knot_d[1:m] = unknown.reshape(m - 1, r, n)
+        for i in range(m):
+            data = np.zeros((p + 1, n), dtype=ld)
+            for end in (0, 1):
+                data[end * (r + 1)] = qv[i + end]
+                for order in range(1, r + 1):
+                    data[end * (r + 1) + order] = knot_d[i + end, order - 1] * h[i] ** order
+            coef[i] = (self.einv @ data).T
+        self.coef = coef  # (m, n, p + 1), q = sum_k coef[..., k] tau^k
+
+    def derivative_coefficients(self, order: int) -> NDArray[np.longdouble]:
+        """(m, n, p + 1 - order) power coefficients in tau of d^order q / dt^order."""
+        p = self.p
+        scale = np.array([_dcoef(k, order) for k in range(order, p + 1)], dtype=np.longdouble)
+        g = (1 / self.h) ** order
+        return self.coef[:, :, order:] * scale * g[:, None, None]
+
+    def __call__(self, t: NDArray[np.float64], order: int = 0) -> NDArray[np.float64]:
+        """Evaluate at times t (N,) -> (N, n), in float64."""
+        tt = np.asarray(t, dtype=np.longdouble)
+        seg = np.clip(np.searchsorted(self.t, tt, side="right") - 1, 0, len(self.h) - 1)
+        tau = (tt - self.t[seg]) / self.h[seg]
+        c = self.derivative_coefficients(order)[seg]  # (N, n, d)
+        out = np.zeros(c.shape[:2], dtype=np.longdouble)
+        for k in range(c.shape[2] - 1, -1, -1):
+            out = out * tau[:, None] + c[:, :, k]
+        return out.astype(float)
+
+    def extremes(self, order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Exact min and max per joint of d^order q / dt^order over [0, T]."""
+        c = self.derivative_coefficients(order)  # (m, n, d)
+        m, n, d = c.shape
+        lo = np.full(n, np.inf)
+        hi = np.full(n, -np.inf)
+        for i in range(m):
+            for j in range(n):
+                poly = c[i, j]
+                cands = [np.longdouble(0), np.longdouble(1)]
+                if d >= 3:  # a non-constant derivative: interior extremes at its roots
+                    dpoly = poly[1:] * np.arange(1, d, dtype=np.longdouble)
+                    if np.any(dpoly != 0):
+                        top = np.max(np.abs(dpoly))
+                        roots = np.roots((dpoly / top).astype(float)[::-1])
+                        for root in roots[np.abs(roots.imag) < 1e-7].real:
+                            x = np.longdouble(root)
+                            for _ in range(3):  # Newton polish in extended precision
+                                f, df = _horner(dpoly, x), _horner(dpoly[1:] * np.arange(
+                                    1, d - 1, dtype=np.longdouble), x)
+                                if df != 0:
+                                    x = x - f / df
+                            if 0 < x < 1:
+                                cands.append(x)
+                values = [float(_horner(poly, x)) for x in cands]
+                # and a grid, as a check of the root finding
+                grid = np.linspace(0, 1, 33, dtype=np.longdouble)
+                gvals = np.zeros_like(grid)
+                for k in range(d - 1, -1, -1):
+                    gvals = gvals * grid + poly[k]
+                lo[j] = min(lo[j], *values)
+                hi[j] = max(hi[j], *values)
+                span = max(abs(lo[j]), abs(hi[j]), 1e-300)
+                assert float(gvals.max()) <= hi[j] + 1e-12 * span
+                assert float(gvals.min()) >= lo[j] - 1e-12 * span
+        return lo, hi
+
+
+def _dcoef(k: int, o: int) -> int:
+    """d^o/dx^o x^k = _dcoef(k, o) x^(k - o)."""
+    return math.perm(k, o) if k >= o else 0
+
+
+def _horner(c: NDArray[np.longdouble], x: np.longdouble) -> np.longdouble:
+    out = np.longdouble(0)
+    for value in c[::-1]:
+        out = out * x + value
+    return out
+
+
+def _rational_inverse(rows: list[list[int]]) -> list[list[Fraction]]:
+    size = len(rows)
+    a = [[Fraction(v) for v in row] + [Fraction(int(i == j)) for j in range(size)]
+         for i, row in enumerate(rows)]
+    for col in range(size):
+        piv = next(r for r in range(col, size) if a[r][col] != 0)
+        a[col], a[piv] = a[piv], a[col]
+        a[col] = [v / a[col][col] for v in a[col]]
+        for r in range(size):
+            if r != col and a[r][col] != 0:
+                f = a[r][col]
+                a[r] = [x - f * y for x, y in zip(a[r], a[col], strict=True)]
+    return [row[size:] for row in a]
+
+
+def _solve(a: NDArray[np.longdouble], b: NDArray[np.longdouble]) -> NDArray[np.longdouble]:
+    """Gaussian elimination with row scaling and partial pivoting, in the arrays' precision."""
+    a, b = a.copy(), b.copy()
+    scale = np.max(np.abs(a), axis=1)
+    a /= scale[:, None]
+    b /= scale[:, None]
+    size = a.shape[0]
+    for col in range(size):
+        piv = col + int(np.argmax(np.abs(a[col:, col])))
+        if piv != col:
+            a[[col, piv]] = a[[piv, col]]
+            b[[col, piv]] = b[[piv, col]]
+        f = a[col + 1 :, col] / a[col, col]
+        a[col + 1 :, col:] -= f[:, None] * a[col, col:]
+        b[col + 1 :] -= f[:, None] * b[col]
+    x = np.zeros_like(b)
+    for row in range(size - 1, -1, -1):
+        x[row] = (b[row] - a[row, row + 1 :] @ x[row + 1 :]) / a[row, row]
+    return x
+
+
 @dataclass(frozen=True)
 class Exported:
     """The CSV export read back with the csv module."""
@@ -270,67 +445,75 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     assert np.abs(np.array(doc["hstraj"]["via_points"]) - q).max() <= VIA_TOL
     assert doc["joint_names"] == list(result.joint_names)
 
-    # rounding of positions of size |q| amplified by the shortest interval, per derivative
+    # The floating-point resolution of a float64 spline: positions of size |q| carry a
+    # rounding of eps |q|, which the k-th derivative over the shortest interval amplifies by
+    # 1 / h^k. Sampled values can only be checked to this resolution; the exact peaks of the
+    # extended-precision rebuild are checked without it.
     noise = 1e3 * np.finfo(float).eps * (1.0 + np.abs(q).max()) / dt.min() ** np.arange(4)
+    limit = {1: lim.velocity, 2: lim.acceleration, 3: lim.jerk}
+    one = 1.0 + RATIO_TOL
 
     # -- the exported samples, read back: the limits at every sample ...
     t, p, v, a, j = (
         exported.time, exported.position, exported.velocity, exported.acceleration, exported.jerk
     )
-    one = 1.0 + RATIO_TOL
     assert t[0] == 0.0 and t[-1] == pytest.approx(result.total_time, rel=1e-12)
     assert np.all(np.diff(t) > 0)
     assert np.abs(p[0] - q[0]).max() <= VIA_TOL and np.abs(p[-1] - q[-1]).max() <= VIA_TOL
-    assert np.all(np.abs(v) <= lim.velocity * one), np.abs(v).max(axis=0) / lim.velocity
-    assert np.all(np.abs(a) <= lim.acceleration * one)
-    assert np.all(np.abs(j) <= lim.jerk * one)
+    for order, sampled in ((1, v), (2, a), (3, j)):
+        bound = limit[order] * one + noise[order]
+        assert np.all(np.abs(sampled) <= bound), (order, np.abs(sampled).max(axis=0) / bound)
     # rest to rest at both ends
-    assert np.all(np.abs(v[[0, -1]]) <= 1e-8 * lim.velocity + noise[1])
+    assert np.all(np.abs(v[[0, -1]]) <= 1e-9 * lim.velocity + noise[1])
     if degree == 5:
-        assert np.all(np.abs(a[[0, -1]]) <= 1e-8 * lim.acceleration + noise[2])
+        assert np.all(np.abs(a[[0, -1]]) <= 1e-9 * lim.acceleration + noise[2])
     # ... and between samples: a function whose derivative is bounded by L changes by at most
     # L h over a step h, and the trapezoid rule integrates it within L h^2 / 4.
     h = np.diff(t)[:, None]
-    dp, dv, da = np.diff(p, axis=0), np.diff(v, axis=0), np.diff(a, axis=0)
-    eps_p = 1e-13 * (1.0 + np.abs(p).max())
-    eps_v = 1e-12 * lim.velocity
-    eps_a = 1e-12 * lim.acceleration
-    assert np.all(np.abs(dp) <= h * lim.velocity * one + eps_p)
-    assert np.all(np.abs(dv) <= h * lim.acceleration * one + eps_v)
-    assert np.all(np.abs(da) <= h * lim.jerk * one + eps_a)
-    trap_p = np.abs(dp - h * (v[1:] + v[:-1]) / 2.0)
-    trap_v = np.abs(dv - h * (a[1:] + a[:-1]) / 2.0)
-    assert np.all(trap_p <= lim.acceleration * one * h**2 / 4.0 + eps_p + h * eps_v), trap_p.max()
-    assert np.all(trap_v <= lim.jerk * one * h**2 / 4.0 + eps_v + h * eps_a), trap_v.max()
+    steps = [np.diff(x, axis=0) for x in (p, v, a)]
+    for order in (1, 2, 3):
+        bound = h * (limit[order] * one + noise[order]) + 2.0 * noise[order - 1]
+        assert np.all(np.abs(steps[order - 1]) <= bound), order
+    for order, (x, dx) in ((1, (v, steps[0])), (2, (a, steps[1]))):
+        trap = np.abs(dx - h * (x[1:] + x[:-1]) / 2.0)
+        bound = (
+            (limit[order + 1] * one + noise[order + 1]) * h**2 / 4.0
+            + 2.0 * noise[order - 1]
+            + h * noise[order]
+        )
+        assert np.all(trap <= bound), (order, (trap / bound).max())
 
-    # -- an independent rebuild from (via_times, via points): it is the exported trajectory ...
+    # -- independent rebuilds from (via_times, via points): they are the exported trajectory
+    # cubic jerk jumps at the via points; compare it off the knots only
+    off_knots = np.min(np.abs(t[:, None] - vt[None, :]), axis=1) > 1e-9 * vt[-1]
+    exact = ExtendedReference(vt, q, degree)
     ref = reference_spline(vt, q, degree)
     scale = {0: 1.0 + np.abs(q).max(), 1: lim.velocity, 2: lim.acceleration, 3: lim.jerk}
     for order, sampled in enumerate((p, v, a, j)):
-        if degree == 3 and order == 3:
-            # cubic jerk jumps at the via points; compare off the knots only
-            keep = np.min(np.abs(t[:, None] - vt[None, :]), axis=1) > 1e-9 * vt[-1]
-            got, want = sampled[keep], ref.derivative(3)(t[keep])
-        else:
-            got = sampled
-            want = (ref.derivative(order) if order else ref)(t)
-        err = np.abs(got - want)
-        assert np.all(err <= 1e-6 * scale[order] + noise[order]), (order, err.max())
-    # ... and its exact peaks meet every limit
+        keep = off_knots if (degree == 3 and order == 3) else slice(None)
+        # (1e-9 relative: the float64 solve of a system with very disparate intervals loses
+        # a few digits, e.g. 2e-10 rad for intervals 1 ms and 4 s side by side)
+        err = np.abs(sampled[keep] - exact(t[keep], order))
+        assert np.all(err <= 1e-9 * scale[order] + noise[order]), (order, err.max())
+        err = np.abs(sampled[keep] - (ref.derivative(order) if order else ref)(t[keep]))
+        assert np.all(err <= 2e-9 * scale[order] + 2 * noise[order]), (order, err.max())
+
+    # -- the exact peaks meet every limit: extended precision, no allowance for rounding ...
     ratios = {}
-    for order, key, limit in (
-        (1, "velocity", lim.velocity),
-        (2, "acceleration", lim.acceleration),
-        (3, "jerk", lim.jerk),
-    ):
-        lo, hi = exact_extremes(ref, vt, order)
-        ratios[key] = np.maximum(np.abs(lo), np.abs(hi)) / limit
+    for order, key in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
+        lo, hi = exact.extremes(order)
+        ratios[key] = np.maximum(np.abs(lo), np.abs(hi)) / limit[order]
         assert np.all(ratios[key] <= one), (key, ratios[key])
-        # the planner's own reported ratios agree with the reference
+        # the planner's own reported ratios agree with them
         np.testing.assert_allclose(
-            result.peak_ratio[key], ratios[key], rtol=1e-6, atol=1e-9 + noise[order] / limit.min()
+            result.peak_ratio[key], ratios[key], rtol=1e-6,
+            atol=1e-9 + noise[order] / limit[order].min(),
         )
-    pmin, pmax = exact_extremes(ref, vt, 0)
+        # ... and so do scipy's B-spline's, maximised on a dense grid and refined by Brent,
+        # to its own rounding
+        lo, hi = exact_extremes(ref, vt, order)
+        assert np.all(np.maximum(np.abs(lo), np.abs(hi)) <= limit[order] * one + 2 * noise[order])
+    pmin, pmax = exact.extremes(0)
     excess = np.zeros(n_joints)
     if lim.position_lower is not None:
         excess = np.maximum(excess, lim.position_lower - pmin)
