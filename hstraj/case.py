@@ -221,8 +221,8 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
     if "dh" in robot_tbl:
         dh_tbl = p.table(robot_tbl, "dh", prefix="robot")
         p.check_keys(dh_tbl, _DH_KEYS, "robot.dh")
-        cols = {k: p.vector(dh_tbl, k, f"robot.dh.{k}", required=True) for k in sorted(_DH_KEYS)}
-        lengths = {len(v) for v in cols.values() if v is not None}
+        cols = {k: p.required_vector(dh_tbl, k, f"robot.dh.{k}") for k in sorted(_DH_KEYS)}
+        lengths = {len(v) for v in cols.values()}
         if len(lengths) != 1:
             raise p.error("a, alpha, d and theta_offset must have the same length", "robot.dh")
         dh = DHTable(
@@ -261,10 +261,10 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
     limits = p.table(data, "limits", required=True)
     p.check_keys(limits, _LIMIT_KEYS, "limits")
     velocity = p.joint_vector(limits, "velocity", "limits.velocity", scale=ang, positive=True)
-    acceleration = p.joint_vector(
-        limits, "acceleration", "limits.acceleration", scale=ang, positive=True, required=True
+    acceleration = p.required_joint_vector(
+        limits, "acceleration", "limits.acceleration", scale=ang, positive=True
     )
-    jerk = p.joint_vector(limits, "jerk", "limits.jerk", scale=ang, positive=True, required=True)
+    jerk = p.required_joint_vector(limits, "jerk", "limits.jerk", scale=ang, positive=True)
 
     boundary = None
     if "boundary" in data:
@@ -275,10 +275,16 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
             boundary = None
         else:
             zeros = np.zeros(p.n or 0)
+
+            def pick(key: str) -> FloatArray:
+                vec = vecs[key]
+                return zeros if vec is None else vec
+
             boundary = Boundary(
-                *(vecs[k] if vecs[k] is not None else zeros for k in (
-                    "start_velocity", "end_velocity", "start_acceleration", "end_acceleration"
-                ))
+                pick("start_velocity"),
+                pick("end_velocity"),
+                pick("start_acceleration"),
+                pick("end_acceleration"),
             )
 
     ik_seed = None
@@ -342,7 +348,7 @@ def _via_points(
             "mixes joint (q) and Cartesian (xyz, rpy) via points; use one kind", "via_points"
         )
     if kinds == {"q"}:
-        rows = [p.joint_vector(v, "q", f"via_points[{i}].q", scale=ang, required=True)
+        rows = [p.required_joint_vector(v, "q", f"via_points[{i}].q", scale=ang)
                 for i, v in enumerate(pts)]
         return np.array(rows, dtype=float), None, None
     xyz = np.array([p.fixed_vector(v, "xyz", f"via_points[{i}].xyz", 3) for i, v in enumerate(pts)])
@@ -442,11 +448,30 @@ class _Parser:
                 raise self.error(f"entry {i} is {x}; every entry must be finite", full)
         return np.array(value, dtype=float)
 
-    def fixed_vector(self, tbl: dict[str, Any], key: str, full: str, size: int) -> FloatArray:
+    def required_vector(self, tbl: dict[str, Any], key: str, full: str) -> FloatArray:
         vec = self.vector(tbl, key, full, required=True)
-        if vec is None or vec.shape[0] != size:
-            got = 0 if vec is None else vec.shape[0]
-            raise self.error(f"must have {size} entries, got {got}", full)
+        if vec is None:  # vector() raised already; this keeps the type checker informed
+            raise self.error("missing", full)
+        return vec
+
+    def fixed_vector(self, tbl: dict[str, Any], key: str, full: str, size: int) -> FloatArray:
+        vec = self.required_vector(tbl, key, full)
+        if vec.shape[0] != size:
+            raise self.error(f"must have {size} entries, got {vec.shape[0]}", full)
+        return vec
+
+    def required_joint_vector(
+        self,
+        tbl: dict[str, Any],
+        key: str,
+        full: str,
+        *,
+        scale: float = 1.0,
+        positive: bool = False,
+    ) -> FloatArray:
+        vec = self.joint_vector(tbl, key, full, scale=scale, positive=positive, required=True)
+        if vec is None:
+            raise self.error("missing", full)
         return vec
 
     def joint_vector(

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -85,8 +85,9 @@ class Boundary:
 
     start_velocity: FloatArray
     end_velocity: FloatArray
-    start_acceleration: FloatArray = field(default=None)  # type: ignore[assignment]
-    end_acceleration: FloatArray = field(default=None)  # type: ignore[assignment]
+    # None (the default) becomes zeros in __post_init__.
+    start_acceleration: FloatArray = None  # type: ignore[assignment]
+    end_acceleration: FloatArray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         n = int(np.asarray(self.start_velocity).size)
