@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import json
 import math
 import os
 import random
@@ -84,6 +85,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--jobs", type=C.positive_int, default=2, help="worker processes")
     p.add_argument("--out", type=Path, default=C.RESULTS_DIR, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--from-json", type=Path, default=None,
+        help="re-analyse the runs of an earlier peers.json instead of running (writes --out)",
+    )
     return p.parse_args(argv)
 
 
@@ -707,6 +712,10 @@ def build_markdown(data: dict[str, Any]) -> str:
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the comparison, write ``peers.json`` and ``peers.md``, return the data."""
     args = parse_args(argv)
+    if args.from_json is not None:
+        data = analyse(json.loads(args.from_json.read_text()))
+        _write(data, args.out, args.quiet)
+        return data
     start = time.perf_counter()
     cd = C.load_case_data(args.case)
     default = planner.DEFAULT_METHOD
@@ -736,11 +745,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         for s in args.degrees
     }
     runs = C.run_tasks(_run, tasks, args.jobs)
-    summary = {
-        s: {p: _summarise([r for r in runs if r["spline"] == s and r["peer"] == p])
-            for p in peers}
-        for s in args.degrees
-    }
+    machine["load_average_at_end"] = list(os.getloadavg())
     context: dict[str, Any] = {}
     if not args.no_context:
         for s in args.degrees:
@@ -776,21 +781,35 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "jobs": args.jobs,
         },
         "evaluation_cost": cost,
-        "summary": summary,
         "context": context,
         "runs": runs,
+        "elapsed": time.perf_counter() - start,
+    }
+    analyse(data)
+    _write(data, args.out, args.quiet)
+    return data
+
+
+def analyse(data: dict[str, Any]) -> dict[str, Any]:
+    """Fill the summaries and the default method's verdicts from ``data["runs"]``."""
+    cfg, runs = data["config"], data["runs"]
+    data["summary"] = {
+        s: {p: _summarise([r for r in runs if r["spline"] == s and r["peer"] == p])
+            for p in cfg["peers"]}
+        for s in cfg["degrees"]
     }
     data["goals"] = _goals(data)
-    data["machine"]["load_average_at_end"] = list(os.getloadavg())
-    data["elapsed"] = time.perf_counter() - start
     data["cpu_work"] = float(sum(r["cpu_time"] for r in runs))
-    md = build_markdown(data)
-    args.out.mkdir(parents=True, exist_ok=True)
-    C.write_json(args.out / "peers.json", data)
-    C.write_text(args.out / "peers.md", md)
-    if not args.quiet:
-        print(md)
     return data
+
+
+def _write(data: dict[str, Any], out: Path, quiet: bool) -> None:
+    md = build_markdown(data)
+    out.mkdir(parents=True, exist_ok=True)
+    C.write_json(out / "peers.json", data)
+    C.write_text(out / "peers.md", md)
+    if not quiet:
+        print(md)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import json
 import os
 import sys
 import time
@@ -76,6 +77,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--jobs", type=C.positive_int, default=2, help="worker processes")
     p.add_argument("--out", type=Path, default=C.RESULTS_DIR, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument(
+        "--from-json", type=Path, default=None,
+        help="re-analyse the runs of an earlier table_v.json instead of running (writes --out)",
+    )
     return p.parse_args(argv)
 
 
@@ -251,9 +256,7 @@ def build_markdown(data: dict[str, Any]) -> str:
     # Ratios.
     lines += ["## Ratios of mean wall time (here vs. paper)", ""]
     rows = []
-    for a, b in RATIO_PAIRS:
-        if not all(x in data["stop_rule"][modes[0]] for x in (a, b)):
-            continue
+    for a, b in data["ratio_pairs"]:
         here = [C.fmt(data["ratios"][mode].get(f"{a}/{b}"), 3) for mode in modes]
         here_cpu = [C.fmt(data["ratios_cpu"][mode].get(f"{a}/{b}"), 3) for mode in modes]
         paper = C.ratio(PAPER_MEAN_TIME.get(a), PAPER_MEAN_TIME.get(b))
@@ -306,15 +309,82 @@ def build_markdown(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def ratio_pairs(methods: Sequence[str], default: str) -> list[tuple[str, str]]:
+    """Pairs (a, b) whose mean-time ratio a / b is reported: the paper's, then the default's."""
+    pairs = [p for p in RATIO_PAIRS if p[0] in methods and p[1] in methods]
+    for other in ("sqp", "nhs"):
+        pair = (default, other)
+        if default != other and other in methods and pair not in pairs:
+            pairs.append(pair)
+    return pairs
+
+
+def analyse(data: dict[str, Any]) -> dict[str, Any]:
+    """Fill the summaries, ratios and ordering verdicts of ``data`` from ``data["runs"]``."""
+    cfg, runs = data["config"], data["runs"]
+    methods, modes = cfg["methods"], cfg["modes"]
+
+    def pick(kind: str, mode: str, m: str) -> list[dict[str, Any]]:
+        return sorted(
+            (r for r in runs if r["kind"] == kind and r["mode"] == mode and r["method"] == m),
+            key=lambda r: r["seed"],
+        )
+
+    pairs = ratio_pairs(methods, cfg["default_method"])
+    stop_rule = {mode: {m: _summarise_stop(pick("stop", mode, m)) for m in methods}
+                 for mode in modes}
+    budget = {} if cfg["budget"] is None else {
+        mode: {m: _summarise_budget(pick("budget", mode, m)) for m in methods} for mode in modes
+    }
+    ratios: dict[str, Any] = {}
+    ratios_cpu: dict[str, Any] = {}
+    for mode in modes:
+        s = stop_rule[mode]
+        ratios[mode] = {f"{a}/{b}": C.ratio(s[a]["mean_wall"], s[b]["mean_wall"])
+                        for a, b in pairs}
+        ratios_cpu[mode] = {f"{a}/{b}": C.ratio(s[a]["mean_cpu"], s[b]["mean_cpu"])
+                            for a, b in pairs}
+    data.update({
+        "ratio_pairs": [list(p) for p in pairs],
+        "paper": {
+            "mean_time": PAPER_MEAN_TIME,
+            "stop_below": PAPER_STOP_BELOW,
+            "machine": PAPER_MACHINE,
+            "ratios": {f"{a}/{b}": C.ratio(PAPER_MEAN_TIME.get(a), PAPER_MEAN_TIME.get(b))
+                       for a, b in pairs if a in PAPER_MEAN_TIME and b in PAPER_MEAN_TIME},
+        },
+        "stop_rule": stop_rule,
+        "ratios": ratios,
+        "ratios_cpu": ratios_cpu,
+        "ordering": {mode: _ordering(stop_rule[mode], "mean_wall") for mode in modes},
+        "ordering_cpu": {mode: _ordering(stop_rule[mode], "mean_cpu") for mode in modes},
+        "budget": budget,
+        "cpu_work": float(sum(r["cpu_time"] for r in runs)),
+    })
+    return data
+
+
+def _write(data: dict[str, Any], out: Path, quiet: bool) -> None:
+    md = build_markdown(data)
+    out.mkdir(parents=True, exist_ok=True)
+    C.write_json(out / "table_v.json", data)
+    C.write_text(out / "table_v.md", md)
+    if not quiet:
+        print(md)
+
+
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """Run the benchmark, write ``table_v.json`` and ``table_v.md``, return the data."""
     args = parse_args(argv)
+    if args.from_json is not None:
+        data = analyse(json.loads(args.from_json.read_text()))
+        _write(data, args.out, args.quiet)
+        return data
     start = time.perf_counter()
     cd = C.load_case_data(args.case)
     stop = args.stop_below if args.stop_below is not None else float(
         cd.reference_value("stop_below")
     )
-    optimum = cd.reference.get(f"{SPLINE}_total_time")
     methods = args.methods or C.methods_to_run()
     for m in methods:
         if m not in planner.METHODS:
@@ -340,26 +410,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         TimingProblem(cd.q_via, cd.limits, C.SPLINES[SPLINE], limit_mode=planner.DEFAULT_LIMIT_MODE)
     )
     runs = C.run_tasks(_run, tasks, args.jobs)
-
-    def pick(kind: str, mode: str, m: str) -> list[dict[str, Any]]:
-        return sorted(
-            (r for r in runs if r["kind"] == kind and r["mode"] == mode and r["method"] == m),
-            key=lambda r: r["seed"],
-        )
-
-    stop_rule = {mode: {m: _summarise_stop(pick("stop", mode, m)) for m in methods}
-                 for mode in args.modes}
-    budget = {} if args.no_budget_runs else {
-        mode: {m: _summarise_budget(pick("budget", mode, m)) for m in methods}
-        for mode in args.modes
-    }
-    ratios, ratios_cpu = {}, {}
-    for mode in args.modes:
-        s = stop_rule[mode]
-        ratios[mode] = {f"{a}/{b}": C.ratio(s[a]["mean_wall"], s[b]["mean_wall"])
-                        for a, b in RATIO_PAIRS if a in s and b in s}
-        ratios_cpu[mode] = {f"{a}/{b}": C.ratio(s[a]["mean_cpu"], s[b]["mean_cpu"])
-                            for a, b in RATIO_PAIRS if a in s and b in s}
+    machine["load_average_at_end"] = list(os.getloadavg())
     data = {
         "benchmark": "table_v",
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -371,7 +422,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "runs": args.runs,
             "seeds": seeds,
             "stop_below": stop,
-            "optimum": optimum,
+            "optimum": cd.reference.get(f"{SPLINE}_total_time"),
             "max_evals": args.max_evals,
             "budget": None if args.no_budget_runs else args.budget,
             "modes": list(args.modes),
@@ -381,31 +432,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "sqp_start": planner.PAPER_SQP_START,
             "jobs": args.jobs,
         },
-        "paper": {
-            "mean_time": PAPER_MEAN_TIME,
-            "stop_below": PAPER_STOP_BELOW,
-            "machine": PAPER_MACHINE,
-            "ratios": {f"{a}/{b}": C.ratio(PAPER_MEAN_TIME.get(a), PAPER_MEAN_TIME.get(b))
-                       for a, b in RATIO_PAIRS if a in PAPER_MEAN_TIME and b in PAPER_MEAN_TIME},
-        },
         "evaluation_cost": cost,
-        "stop_rule": stop_rule,
-        "ratios": ratios,
-        "ratios_cpu": ratios_cpu,
-        "ordering": {mode: _ordering(stop_rule[mode], "mean_wall") for mode in args.modes},
-        "ordering_cpu": {mode: _ordering(stop_rule[mode], "mean_cpu") for mode in args.modes},
-        "budget": budget,
         "runs": runs,
+        "elapsed": time.perf_counter() - start,
     }
-    data["machine"]["load_average_at_end"] = list(os.getloadavg())
-    data["elapsed"] = time.perf_counter() - start
-    data["cpu_work"] = float(sum(r["cpu_time"] for r in runs))
-    md = build_markdown(data)
-    args.out.mkdir(parents=True, exist_ok=True)
-    C.write_json(args.out / "table_v.json", data)
-    C.write_text(args.out / "table_v.md", md)
-    if not args.quiet:
-        print(md)
+    analyse(data)
+    _write(data, args.out, args.quiet)
     return data
 
 

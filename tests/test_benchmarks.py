@@ -130,6 +130,10 @@ def test_table_v_smoke(bench, tmp_path: Path) -> None:
     for r in saved["runs"]:
         assert r["evaluations"] <= r["max_evals"] + 10
     assert "Table V" in md and "paper" in md and f"{planner.DEFAULT_METHOD.upper()} (default)" in md
+    # Re-analysing the saved runs gives the same tables.
+    again = tmp_path / "again"
+    tv.main(["--from-json", str(tmp_path / "table_v.json"), "--out", str(again), "--quiet"])
+    assert (again / "table_v.md").read_text() == md
 
 
 def test_peers_smoke(bench, tmp_path: Path) -> None:
@@ -156,4 +160,8 @@ def test_peers_smoke(bench, tmp_path: Path) -> None:
     assert tp["ratios"]["acceleration"] <= 1.01
     assert ctx["ruckig"]["ok"] and ctx["ruckig"]["total_time"] > 6.35006
     assert ctx["ruckig"]["ratios"]["jerk"] <= 1.0 + 1e-6
-    assert (tmp_path / "peers.md").read_text().startswith("# hstraj against peer optimizers")
+    md = (tmp_path / "peers.md").read_text()
+    assert md.startswith("# hstraj against peer optimizers")
+    again = tmp_path / "again"
+    peers.main(["--from-json", str(tmp_path / "peers.json"), "--out", str(again), "--quiet"])
+    assert (again / "peers.md").read_text() == md
