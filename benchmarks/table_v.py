@@ -170,7 +170,7 @@ def _ordering(summary: dict[str, dict[str, Any]], key: str) -> dict[str, Any]:
     values = {m: s[key] for m, s in summary.items() if s[key] is not None}
     order = sorted(values, key=values.get)
     holds = values["nhs"] < values["hs"] < values["sqp"]
-    censored = [m for m in ("nhs", "hs", "sqp") if summary[m]["reached"] < summary[m]["runs"]]
+    censored = [m for m in order if summary[m]["reached"] < summary[m]["runs"]]
     return {"holds": bool(holds), "order": order, "censored": censored}
 
 
@@ -229,7 +229,7 @@ def build_markdown(data: dict[str, Any]) -> str:
                 f"{C.fmt(s['min_wall'], 3)} - {C.fmt(s['max_wall'], 3)}",
                 C.fmt(s["mean_cpu"], 3),
                 C.fmt(s["mean_evals"], 0),
-                C.fmt(C.ratio(s["mean_wall"], sqp), 3),
+                C.fmt_sig(C.ratio(s["mean_wall"], sqp)),
                 C.fmt(paper, 1),
                 C.fmt(C.ratio(paper, PAPER_MEAN_TIME["sqp"]), 3),
             ])
@@ -257,8 +257,8 @@ def build_markdown(data: dict[str, Any]) -> str:
     lines += ["## Ratios of mean wall time (here vs. paper)", ""]
     rows = []
     for a, b in data["ratio_pairs"]:
-        here = [C.fmt(data["ratios"][mode].get(f"{a}/{b}"), 3) for mode in modes]
-        here_cpu = [C.fmt(data["ratios_cpu"][mode].get(f"{a}/{b}"), 3) for mode in modes]
+        here = [C.fmt_sig(data["ratios"][mode].get(f"{a}/{b}")) for mode in modes]
+        here_cpu = [C.fmt_sig(data["ratios_cpu"][mode].get(f"{a}/{b}")) for mode in modes]
         paper = C.ratio(PAPER_MEAN_TIME.get(a), PAPER_MEAN_TIME.get(b))
         rows.append([f"{a.upper()} / {b.upper()}", *here, *here_cpu, C.fmt(paper, 3)])
     lines.append(C.markdown_table(

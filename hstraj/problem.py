@@ -208,13 +208,14 @@ class TimingProblem:
 
     def _position_excess(self, pk: dict[str, FloatArray]) -> FloatArray:
         excess = np.zeros(pk["position_min"].shape[0])
-        if self.limits.position_lower is not None:
-            low = (self.limits.position_lower - pk["position_min"]).max(axis=1)
-            excess = np.maximum(excess, low)
-        if self.limits.position_upper is not None:
-            high = (pk["position_max"] - self.limits.position_upper).max(axis=1)
-            excess = np.maximum(excess, high)
-        return np.maximum(excess, 0.0)
+        with np.errstate(invalid="ignore"):  # -inf - -inf: a refused candidate, unbounded joint
+            if self.limits.position_lower is not None:
+                low = (self.limits.position_lower - pk["position_min"]).max(axis=1)
+                excess = np.maximum(excess, low)
+            if self.limits.position_upper is not None:
+                high = (pk["position_max"] - self.limits.position_upper).max(axis=1)
+                excess = np.maximum(excess, high)
+        return np.nan_to_num(np.maximum(excess, 0.0), nan=np.inf)
 
     def scale_factors(self, shape: ArrayLike) -> FloatArray:
         """Time-scaling factor s* of each candidate (B,) that makes it touch its limits."""
@@ -239,13 +240,15 @@ class TimingProblem:
         dt = x * s[:, None]
         # Stretching by s divides velocity by s, acceleration by s^2, jerk by s^3.
         lim = self.limits
-        ratio = np.maximum.reduce(
-            [
-                (pk["velocity"] / lim.velocity).max(axis=1) / s,
-                (pk["acceleration"] / lim.acceleration).max(axis=1) / s**2,
-                (pk["jerk"] / lim.jerk).max(axis=1) / s**3,
-            ]
-        )
+        with np.errstate(invalid="ignore"):  # inf / inf: a candidate the spline refused
+            ratio = np.maximum.reduce(
+                [
+                    (pk["velocity"] / lim.velocity).max(axis=1) / s,
+                    (pk["acceleration"] / lim.acceleration).max(axis=1) / s**2,
+                    (pk["jerk"] / lim.jerk).max(axis=1) / s**3,
+                ]
+            )
+        ratio = np.where(np.isfinite(s), ratio, np.inf)
         # The geometric path does not change with s, nor does its position range.
         return Evaluation(dt, dt.sum(axis=1), ratio, self._position_excess(pk))
 
@@ -288,8 +291,9 @@ class TimingProblem:
         n = lim.n_joints
         lo = lim.position_lower if lim.position_lower is not None else np.full(n, -np.inf)
         hi = lim.position_upper if lim.position_upper is not None else np.full(n, np.inf)
-        parts.append(np.nan_to_num(pk["position_min"][0] - lo, posinf=0.0))
-        parts.append(np.nan_to_num(hi - pk["position_max"][0], posinf=0.0))
+        with np.errstate(invalid="ignore"):  # -inf - -inf: a refused candidate
+            parts.append(np.nan_to_num(pk["position_min"][0] - lo, nan=-np.inf, posinf=0.0))
+            parts.append(np.nan_to_num(hi - pk["position_max"][0], nan=-np.inf, posinf=0.0))
         # A candidate the spline refused has infinite peaks: a large, finite violation
         # keeps SLSQP's arithmetic finite.
         return np.maximum(np.nan_to_num(np.concatenate(parts), nan=-1e12), -1e12)

@@ -139,7 +139,8 @@ def test_table_v_smoke(bench, tmp_path: Path) -> None:
 def test_peers_smoke(bench, tmp_path: Path) -> None:
     peers = bench["peers"]
     data = peers.main(
-        ["--seeds", "1", "--max-evals", "300", "--jobs", "1", "--out", str(tmp_path), "--quiet"]
+        ["--seeds", "1", "--max-evals", "300", "--degrees", "quintic", "cubic", "--jobs", "1",
+         "--out", str(tmp_path), "--quiet"]
     )
     saved = json.loads((tmp_path / "peers.json").read_text())
     expected = {*planner.METHODS, planner.DEFAULT_METHOD, *peers.EXTERNAL}

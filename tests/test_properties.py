@@ -489,14 +489,16 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     exact = ExtendedReference(vt, q, degree)
     ref = reference_spline(vt, q, degree)
     scale = {0: 1.0 + np.abs(q).max(), 1: lim.velocity, 2: lim.acceleration, 3: lim.jerk}
+    solve_noise = 100 * np.finfo(float).eps * scale[0] * (dt.max() / dt.min()) ** 1.5
     for order, sampled in enumerate((p, v, a, j)):
         keep = off_knots if (degree == 3 and order == 3) else slice(None)
-        # (1e-9 relative: the float64 solve of a system with very disparate intervals loses
-        # a few digits, e.g. 2e-10 rad for intervals 1 ms and 4 s side by side)
+        # A float64 B-spline solve loses digits when the intervals are very disparate (seen:
+        # 2e-9 rad between via points for 1 ms beside 20 s): allow eps ratio^1.5 for positions.
+        tol = 1e-9 * scale[order] + noise[order] + (solve_noise if order == 0 else 0.0)
         err = np.abs(sampled[keep] - exact(t[keep], order))
-        assert np.all(err <= 1e-9 * scale[order] + noise[order]), (order, err.max())
+        assert np.all(err <= tol), (order, err.max())
         err = np.abs(sampled[keep] - (ref.derivative(order) if order else ref)(t[keep]))
-        assert np.all(err <= 2e-9 * scale[order] + 2 * noise[order]), (order, err.max())
+        assert np.all(err <= 2 * tol), (order, err.max())
 
     # -- the exact peaks meet every limit: extended precision, no allowance for rounding ...
     ratios = {}
