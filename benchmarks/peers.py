@@ -544,14 +544,26 @@ def _goals(data: dict[str, Any]) -> dict[str, Any]:
                 "peer_success": p["success"],
                 "peer_measure": how,
             }
-            # Only a real time to target of the default method can meet a goal.
-            g[key]["met"] = bool(
-                my_how == "time to target"
-                and g[key]["wall"] is not None
-                and g[key]["wall"] >= GOALS[key]
-            )
+            # Only a real time to target of the default method can meet a goal. Wall time is
+            # the goal's measure; CPU time is the steadier one on a loaded machine (a run of a
+            # few ms is rarely preempted, one of 100 ms is), so both verdicts are kept.
+            for clock in ("wall", "cpu"):
+                g[key][f"met_{clock}"] = bool(
+                    my_how == "time to target"
+                    and g[key][clock] is not None
+                    and g[key][clock] >= GOALS[key]
+                )
+            g[key]["met"] = g[key]["met_wall"] and g[key]["met_cpu"]
         out[spline] = g
     return out
+
+
+def _met(r: dict[str, Any]) -> str:
+    if r["met_wall"] and r["met_cpu"]:
+        return "yes"
+    if r["met_wall"] or r["met_cpu"]:
+        return "**by " + ("wall" if r["met_wall"] else "CPU") + " time only**"
+    return "**no**"
 
 
 def build_markdown(data: dict[str, Any]) -> str:
@@ -618,7 +630,7 @@ def build_markdown(data: dict[str, Any]) -> str:
                     spline, f"time to target: {peer} / {default}{note}", f">= {r['goal']:g}",
                     *(bound + C.fmt_sig(r[k]) if r[k] is not None else "-"
                       for k in ("wall", "cpu", "evals")),
-                    "yes" if r["met"] else "**no**",
+                    _met(r),
                 ])
             rows.append([
                 spline, "10/10 seeds reach the 0.1 % gap" if cfg["seeds"] == 10
@@ -636,7 +648,10 @@ def build_markdown(data: dict[str, Any]) -> str:
         ))
         lines += [
             "",
-            "Ratios > 1: the default method is faster. (+) the peer never passed the exact "
+            "Ratios > 1: the default method is faster. The goals are stated in wall time; on "
+            "this shared machine CPU time is the steadier measure (a run of a few "
+            "milliseconds is rarely preempted, one of a tenth of a second often is), so a "
+            "goal counts as met only when both clocks meet it. (+) the peer never passed the exact "
             "check (its final points break a limit by more than 1e-9 relative, see "
             "`max_ratio` in peers.json) although its final T is within the target: its whole "
             "run time stands in for its time to target. \">=\": the peer never reached the "

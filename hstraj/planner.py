@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.case import Case, load_case
-from hstraj.errors import CaseError, PlanningError
+from hstraj.errors import CaseError, PlanningError, SplineError
 from hstraj.harmony import HarmonyOptions, History, harmony_search
 from hstraj.limits import Boundary, Limits
 from hstraj.problem import LIMIT_MODES, RATIO_TOL, SCALE_MARGIN, TimingProblem
@@ -422,7 +422,9 @@ def plan_joints(
         dt_best = np.asarray(opt.x, dtype=float)
     else:
         opts = options if options is not None else HarmonyOptions()
-        opts = _with_budget(opts, max_evals, stop_below)
+        # With polish, keep part of the budget for the exact local finish.
+        reserve = min(max_evals // 4, 40 * (problem.n_vars + 1)) if polish else 0
+        opts = _with_budget(opts, max(max_evals - reserve, 2 * opts.hms), stop_below)
         opt = harmony_search(
             problem.objective,
             problem.bounds,
@@ -497,9 +499,23 @@ def _finish(
     robot: Robot | None,
 ) -> PlanResult:
     # The final, exact check is made on a spline built afresh, not on the optimizer's numbers.
-    traj_spline = interpolate(q_via, dt, degree, boundary)
-    peaks = _final_peaks(traj_spline, problem, dt)
     stretched = ""
+    try:
+        traj_spline = interpolate(q_via, dt, degree, boundary)
+    except SplineError as exc:
+        # An optimizer that found nothing feasible may end on intervals too disparate to
+        # build (SQP's last iterate); fall back to the timing the default box is built on.
+        fallback = problem.upper / 2.0
+        try:
+            traj_spline = interpolate(q_via, fallback, degree, boundary)
+        except SplineError:
+            raise PlanningError(
+                f"the optimizer's best timing cannot be built ({exc}); raise max_evals or "
+                "give upper bounds closer to a feasible timing"
+            ) from None
+        dt = fallback
+        stretched = "; its last timing was ill-conditioned, replaced by the default timing"
+    peaks = _final_peaks(traj_spline, problem, dt)
     if boundary is None:
         # Rest to rest: a timing that breaks a velocity, acceleration or jerk limit (SQP out
         # of budget, a penalty run that found nothing feasible) is stretched onto its limits
@@ -517,7 +533,7 @@ def _finish(
             traj_spline = interpolate(q_via, dt, degree, boundary)
             peaks = _final_peaks(traj_spline, problem, dt)
         if total > 1.0:
-            stretched = f"; the optimizer's timing broke a limit, stretched {total:.6g} times"
+            stretched += f"; the optimizer's timing broke a limit, stretched {total:.6g} times"
     ratios = {
         "velocity": peaks.velocity / limits.velocity,
         "acceleration": peaks.acceleration / limits.acceleration,

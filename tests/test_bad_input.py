@@ -370,6 +370,32 @@ def test_output_folder_not_writable(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert files_under(out) == []
 
 
+def test_output_folder_refusing_writes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The same as above for any user: the OS refuses every new file in the folder (EACCES)."""
+    import errno
+
+    import hstraj.io
+
+    out = tmp_path / "locked"
+    real_open = os.open
+
+    def refusing_open(path: object, flags: int, *args: object, **kwargs: object) -> int:
+        if Path(os.fsdecode(path)).parent == out and flags & os.O_CREAT:  # type: ignore[arg-type]
+            raise PermissionError(errno.EACCES, "Permission denied", str(path))
+        return real_open(path, flags, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(hstraj.io.os, "open", refusing_open)
+    case = tmp_path / "case.toml"
+    case.write_text(GOOD, encoding="utf-8")
+    code, _, err = run_cli(["plan", str(case), "--out", str(out), *FAST], capsys)
+    assert code == 2
+    line = one_line(err)
+    assert "locked" in line and "not writable" in line
+    assert files_under(out) == []
+
+
 def _planned(tmp_path: Path) -> hstraj.PlanResult:
     case = tmp_path / "case.toml"
     case.write_text(GOOD, encoding="utf-8")

@@ -122,3 +122,13 @@ def test_result_json_schema(qh165) -> None:
         assert key in d
     assert set(d["peak_ratio"]) == {"velocity", "acceleration", "jerk"}
     assert abs(sum(d["intervals"]) - d["total_time"]) < 1e-12
+
+
+def test_polish_finishes_a_short_harmony_search_at_the_optimum(qh165) -> None:
+    case, robot = qh165
+    rough = plan(case, method="nhs", seed=5, max_evals=600, robot=robot)
+    fine = plan(case, method="nhs", seed=5, max_evals=600, robot=robot, polish=True)
+    ref = case.reference["quintic_total_time"]
+    assert fine.feasible and fine.evaluations <= 600
+    assert fine.total_time <= rough.total_time
+    assert abs(fine.total_time - ref) <= 1e-4 * ref

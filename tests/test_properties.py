@@ -635,3 +635,66 @@ def test_the_reference_is_not_the_code_under_test() -> None:
     )
     with pytest.raises(AssertionError):
         check_plan(shrunk, problem, 5, 200)
+
+
+# --------------------------------------------------------------------------------------------
+# Numerical robustness of the planner (regressions of what the properties found)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_ill_conditioned_candidates_do_not_end_the_run(method: str) -> None:
+    """Candidates too disparate for the quintic solve rank as infeasible; the plan goes on.
+
+    A repeated via point among long moves has an Eq. (14) lower bound of 1 ms beside
+    intervals of a minute: the box holds candidates the spline refuses (SplineError), which
+    used to abort the whole plan.
+    """
+    rng = np.random.default_rng(3)
+    q = np.cumsum(rng.uniform(-3.0, 3.0, (40, 2)), axis=0)
+    q[20] = q[19]
+    problem = JointProblem(q, Limits(np.full(2, 0.1), np.full(2, 0.1), np.full(2, 0.1)), "")
+    result = _plan(problem, "quintic", method, 200)
+    check_plan(result, problem, 5, 200)
+    assert result.feasible
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_path_that_barely_moves(method: str) -> None:
+    """Motion of 1e-38 rad: the default upper bounds used to fall below the lower ones."""
+    q = np.array([[1e-38, 0.0], [0.0, 0.0], [2e-38, 0.0]])
+    problem = JointProblem(q, _limits(2), "")
+    result = _plan(problem, "cubic", method, 60)
+    check_plan(result, problem, 3, 60)
+    assert result.feasible
+
+
+@pytest.mark.parametrize("spline", sorted(SPLINES))
+def test_a_timing_that_breaks_a_limit_is_stretched_onto_it(spline: str) -> None:
+    """SQP stopped by its budget at an infeasible start: the plan is stretched, not returned."""
+    q = NASTY_PATHS["joint_still"]
+    problem = JointProblem(q, _limits(2), "")
+    result = plan_joints(q, problem.limits, spline=spline, method="sqp", x0=[0.2, 0.2, 0.2],
+                         max_evals=1)
+    assert "stretched" in result.message and result.feasible
+    check_plan(result, problem, SPLINES[spline], 1)
+    assert max(r.max() for r in result.peak_ratio.values()) == pytest.approx(1.0, abs=1e-8)
+
+
+def test_the_verdict_takes_the_worse_of_two_roundings() -> None:
+    """Intervals of 5.6 ms beside 80 s: the B-spline form's jerk is 3e-8 low; not trusted.
+
+    Found by the properties: the final stretch used the B-spline form's peaks only and left
+    the true jerk peak 4.6e-8 above its limit. The extended-precision rebuild is the judge.
+    """
+    a = 0.99999
+    q = np.full((16, 5), a)
+    q[0, 0], q[5, 2] = 0.0, 0.1
+    limits = Limits(np.full(5, 0.1), np.full(5, 0.1), np.full(5, 0.1))
+    x0 = np.array([82.4, 2.07, 5.6e-3, 1.78, 68.3, 80.0, 2.99] + [5.6e-3] * 8) / 5.6
+    result = plan_joints(q, limits, spline="cubic", method="sqp", x0=x0, max_evals=1)
+    assert "stretched" in result.message
+    exact = ExtendedReference(result.via_times, q, 3)
+    lo, hi = exact.extremes(3)
+    assert np.maximum(-lo, hi).max() / 0.1 <= 1.0 + RATIO_TOL
+    check_plan(result, JointProblem(q, limits, ""), 3, 1)
