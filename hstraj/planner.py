@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -206,10 +206,10 @@ def plan(
             base_frame=case.robot.base_frame,
             tip_frame=case.robot.tip_frame,
         )
-    q_via = case_joint_via_points(case, robot)
+    q_via, ik_note = _case_via_points_and_note(case, robot)
     limits = case_limits(case, robot)
     _check_within_range(q_via, limits, robot.joint_names, case)
-    return plan_joints(
+    result = plan_joints(
         q_via,
         limits,
         spline=spline,
@@ -228,10 +228,19 @@ def plan(
         callback=callback,
         polish=polish,
     )
+    if ik_note:
+        result = replace(result, message=f"{result.message}; {ik_note}" if result.message
+                         else ik_note)
+    return result
 
 
 def case_joint_via_points(case: Case, robot: Robot) -> FloatArray:
     """Joint via points of a case (n_via, n_joints) [rad]: given, or by inverse kinematics."""
+    return _case_via_points_and_note(case, robot)[0]
+
+
+def _case_via_points_and_note(case: Case, robot: Robot) -> tuple[FloatArray, str]:
+    """Joint via points of a case, and a note when the IK crosses a singularity ("" if not)."""
     n = robot.n_joints
     if case.via_q is not None:
         if case.via_q.shape[1] != n:
@@ -241,7 +250,7 @@ def case_joint_via_points(case: Case, robot: Robot) -> FloatArray:
                 file=case.path,
                 key="via_points",
             )
-        return case.via_q
+        return case.via_q, ""
     from hstraj.ik import pose_from_xyz_rpy, solve_ik
 
     if case.via_xyz is None or case.via_rpy is None:
@@ -256,7 +265,18 @@ def case_joint_via_points(case: Case, robot: Robot) -> FloatArray:
             f"has {seed.shape[0]} entries but the robot plans {n} joints", file=case.path,
             key="ik.seed",
         )
-    return np.asarray(solve_ik(robot, poses, seed).q)
+    ik = solve_ik(robot, poses, seed)
+    crossed = [int(i) for i in np.flatnonzero(ik.singularity_crossed)]
+    note = ""
+    if crossed:
+        # Not an error: the poses are reached; but the arm passes a singularity (a wrist
+        # flip or an elbow/shoulder swap) on the way, which a user should know about.
+        note = (
+            "IK: a singularity is crossed on the way to via point(s) "
+            f"{', '.join(map(str, crossed))} (sign change of det J: wrist flip or elbow swap); "
+            "check the path, or add via points"
+        )
+    return np.asarray(ik.q), note
 
 
 def case_limits(case: Case, robot: Robot) -> Limits:
