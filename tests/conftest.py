@@ -10,6 +10,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_CASE = ROOT.parent / "shared" / "cases" / "qh165_spot_weld.toml"
 BUNDLED_CASE = ROOT / "hstraj" / "data" / "qh165_spot_weld.toml"
+QH165 = ROOT / "robots" / "qh165.urdf"
 
 
 @pytest.fixture
@@ -22,3 +23,20 @@ def rng() -> np.random.Generator:
 def case_path() -> Path:
     """The QH165 case as shipped in the package (a byte copy of ../shared/cases)."""
     return BUNDLED_CASE
+
+
+@pytest.fixture(scope="module")
+def case(case_path: Path) -> dict:
+    """The QH165 case as raw TOML data (degrees, as in the file)."""
+    from hstraj.case import tomllib
+
+    with open(case_path, "rb") as f:
+        return tomllib.load(f)
+
+
+@pytest.fixture(scope="module")
+def qh165():  # -> hstraj.robot.Robot (imported lazily: pinocchio)
+    """The QH165 robot loaded from robots/qh165.urdf."""
+    from hstraj.robot import load_robot
+
+    return load_robot(QH165)

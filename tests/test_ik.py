@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -15,25 +14,9 @@ from hstraj.errors import IKError, RobotError
 from hstraj.ik import pose_from_xyz_rpy, solve_ik
 from hstraj.robot import Robot, load_robot
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 ROOT = Path(__file__).resolve().parents[1]
 QH165 = ROOT / "robots" / "qh165.urdf"
 TOL = 1e-10
-
-
-@pytest.fixture(scope="module")
-def case(case_path: Path) -> dict:
-    with open(case_path, "rb") as f:
-        return tomllib.load(f)
-
-
-@pytest.fixture(scope="module")
-def qh165() -> Robot:
-    return load_robot(QH165)
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -15,11 +14,6 @@ import pytest
 from hstraj.dh import dh_forward
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
 from hstraj.robot import Robot, load_robot, resolve_resource, validate_urdf
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 QH165 = ROOT / "robots" / "qh165.urdf"
@@ -44,17 +38,6 @@ def urdf_with_mesh(filename: str) -> str:
         '<joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
         '<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>'
     )
-
-
-@pytest.fixture(scope="module")
-def case(case_path: Path) -> dict:
-    with open(case_path, "rb") as f:
-        return tomllib.load(f)
-
-
-@pytest.fixture(scope="module")
-def qh165() -> Robot:
-    return load_robot(QH165)
 
 
 @pytest.fixture(scope="module")
