@@ -39,13 +39,13 @@ from hstraj.robot import resolve_resource, validate_urdf
 
 from .conftest import ROOT
 
-_EXPLORE = bool(os.environ.get("HSTRAJ_EXPLORE"))
+_EXPLORE = int(os.environ.get("HSTRAJ_EXPLORE", "0") or 0)  # N: N times the examples
 QH165 = ROOT / "robots" / "qh165.urdf"
 
 
 def _fuzz_settings(examples: int) -> settings:
     return settings(
-        max_examples=examples * (20 if _EXPLORE else 1),
+        max_examples=examples * (_EXPLORE or 1),
         deadline=None,
         derandomize=not _EXPLORE,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
