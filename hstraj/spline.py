@@ -24,14 +24,24 @@ velocity of a quintic are found by Newton's method on sub-intervals where the fu
 monotone and of one convexity (split at the roots of its first and second derivative, which
 are known from the step before), so that the iterates stay in their bracket and converge
 monotonically (see ``_newton``). Everything is vectorised over candidates, segments and
-joints; the only Python loops run over Newton iterations (and, in ``interpolate``, over the
-one or two boundary derivative orders).
+joints; the only Python loops run over Newton iterations and polynomial degrees (and, in
+``interpolate``, over the one or two boundary derivative orders).
+
+The optimizers often evaluate one candidate at a time, whose arrays hold a few dozen values:
+there numpy's fixed cost per call, not arithmetic, sets the time. So the kernels keep the
+number of numpy calls low: a polynomial and its derivative are evaluated together (stacked
+Horner), coefficients are tiled to the shape of the points rather than broadcast (numpy's
+broadcasting machinery costs more than the arithmetic on short arrays), short Newton
+problems iterate on every bracket under a mask instead of gathering the ones with a root,
+and Newton starts from a quadratic model that usually needs three evaluations.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 import scipy.linalg
@@ -67,6 +77,12 @@ _NEWTON_MAX_ITER = 80
 # step, is below this fraction of the value's variation over the bracket (after the step the
 # error is about the square of that for simple roots).
 _NEWTON_RTOL = 1e-10
+# Newton iterations before the first convergence test (the step from the starting point,
+# then at least one monotone step).
+_NEWTON_FORCED = 2
+# Problems with more brackets than this go on with the unfinished entries alone once they
+# are at most half; smaller ones iterate on all (fewer numpy calls than gathering).
+_NEWTON_SHRINK = 256
 
 
 # --------------------------------------------------------------------------------------------
@@ -109,13 +125,16 @@ class Peaks:
             object.__setattr__(self, name, arr)
 
     @classmethod
-    def _trusted(cls, arrays: tuple[FloatArray, ...], rest_to_rest: bool) -> Peaks:
-        """Build from freshly computed (n_joints,) float arrays, skipping the checks."""
+    def _trusted(cls, stacked: FloatArray, rest_to_rest: bool) -> Peaks:
+        """Build from freshly computed peaks (5, n_joints), rows in ``PEAK_KEYS`` order.
+
+        Skips the checks; the rows become the (read-only) attributes.
+        """
+        stacked.setflags(write=False)
         obj = object.__new__(cls)
-        for name, arr in zip(PEAK_KEYS, arrays, strict=True):
-            arr.setflags(write=False)
-            object.__setattr__(obj, name, arr)
-        object.__setattr__(obj, "rest_to_rest", rest_to_rest)
+        fields = obj.__dict__  # frozen: fill the instance dict directly, as __init__ would
+        fields.update(zip(PEAK_KEYS, stacked, strict=True))
+        fields["rest_to_rest"] = rest_to_rest
         return obj
 
     @property
@@ -300,6 +319,22 @@ def _bad_rows_message(mask: ArrayLike, batched: bool) -> str:
     return f" (batch rows {shown}{more})"
 
 
+def _intervals_ok(dt: list[float]) -> bool:
+    """The checks of :func:`_check_dt` for one candidate, on Python floats: True if it passes.
+
+    The knot sums and differences round as numpy's (IEEE doubles, added left to right).
+    """
+    if not all(d > 0.0 for d in dt):  # False for NaN too
+        return False
+    time = dt[0]
+    for d in dt[1:]:
+        later = time + d
+        if not abs((later - time) - d) <= _KNOT_RTOL * d:
+            return False
+        time = later
+    return time < math.inf
+
+
 def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
     """Return dt as (B, m) float; raise on bad shape, non-finite or non-positive values."""
     try:
@@ -313,18 +348,25 @@ def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
             f"points), got {arr.shape}"
         )
     arr = arr.reshape(-1, m)
-    low, high = np.minimum.reduce(arr, axis=None), np.maximum.reduce(arr, axis=None)
+    if arr.shape[0] == 1 and m <= 32 and _intervals_ok(arr[0].tolist()):
+        return arr  # one short candidate: the same checks on floats, without numpy's overhead
+    # Eq. (6): the knots are the cumulative times. With every interval > 0, they are finite
+    # if the last one is.
+    times = np.add.accumulate(arr, axis=1)
+    low = np.minimum.reduce(arr, axis=None)
+    high = times[0, -1] if arr.shape[0] == 1 else np.maximum.reduce(times[:, -1])
     if not (low > 0.0 and high < np.inf):  # False for NaN too
         bad_rows = ~((arr > 0.0) & (arr < np.inf)).all(axis=1)
         raise SplineError(
             "dt must hold finite durations > 0 [s]" + _bad_rows_message(bad_rows, batched)
         )
-    # Eq. (6): the knots are the cumulative times; an interval far below the total time is
-    # lost in their rounding, and the spline would no longer have the requested intervals.
+    # An interval far below the total time is lost in the knots' rounding, and the spline
+    # would no longer have the requested intervals.
     later = arr[:, 1:]  # the first interval is its knot exactly
-    times = np.cumsum(arr, axis=1)
-    lost = np.abs((times[:, 1:] - times[:, :-1]) - later) > _KNOT_RTOL * later
-    if lost.any():
+    lost = times[:, 1:] - times[:, :-1]
+    lost -= later
+    lost = np.abs(lost, out=lost) > _KNOT_RTOL * later
+    if np.count_nonzero(lost):
         bad_rows = lost.any(axis=1)
         raise SplineError(
             "ill-conditioned intervals: an interval is too short next to the total time to "
@@ -408,6 +450,28 @@ _CUBIC_HERMITE = np.array(
         [0.0, 0.0, -1.0, 1.0],
     ]
 )
+# Derivative coefficients of a quintic d_0..d_5 by power, laid out for stacked evaluations
+# of a polynomial and its derivative: rows (acceleration_k, jerk_k), k = 0..3, then
+# (velocity_k, acceleration_k), k = 0..4, with zeros for the missing top coefficients; then
+# -j_1 / 2.
+_QUINTIC_DERIVATIVES = np.zeros((19, 6))
+_QUINTIC_DERIVATIVES[18, 4] = -12.0  # and -j_1 / 2, for the jerk roots
+for _k in range(5):
+    _QUINTIC_DERIVATIVES[8 + 2 * _k, _k + 1] = _k + 1  # velocity
+    if _k < 4:  # acceleration
+        _QUINTIC_DERIVATIVES[2 * _k, _k + 2] = (_k + 1) * (_k + 2)
+        _QUINTIC_DERIVATIVES[9 + 2 * _k, _k + 2] = (_k + 1) * (_k + 2)
+    if _k < 3:  # jerk
+        _QUINTIC_DERIVATIVES[2 * _k + 1, _k + 3] = (_k + 1) * (_k + 2) * (_k + 3)
+del _k
+# Rounding bounds of the acceleration and velocity of a quintic evaluated on [0, 1], from the
+# absolute values of its coefficients d_0..d_5: _EVAL_NOISE times the sum of the absolute
+# values of the derivative's coefficients. The tiled version repeats them for the 5
+# breakpoints (acceleration) and the 9 merged breakpoints (velocity) of _quintic_peaks.
+_QUINTIC_NOISE = _EVAL_NOISE * np.abs(np.stack(
+    (_QUINTIC_DERIVATIVES[0:8:2].sum(axis=0), _QUINTIC_DERIVATIVES[8:18:2].sum(axis=0))
+))
+_QUINTIC_NOISE_TILED = np.repeat(_QUINTIC_NOISE, [5, 9], axis=0)
 _RANGE = np.arange(8, dtype=float)
 _COLUMN = _RANGE[:, None]
 _RHS_LEFT = np.array([360.0, -60.0])
@@ -443,7 +507,7 @@ class _Hermite:
         # The coefficients are linear in [q_i, D_i] (fixed) and the scaled knot derivatives.
         table = _QUINTIC_HERMITE if degree == 5 else _CUBIC_HERMITE
         fixed = np.stack((self.q_left[..., 0], self.delta), axis=-1)  # (n, 1, m, 2)
-        self.static = fixed @ table[:2]  # (n, 1, m, p + 1)
+        self.static = np.moveaxis(fixed @ table[:2], -1, 0).copy()  # (p + 1, n, 1, m)
         self.table_dynamic = table[2:]
         self.v0, self.a0, self.v1, self.a1 = (e[:, None] for e in (v0, a0, v1, a1))  # (n, 1)
 
@@ -477,7 +541,6 @@ class _Hermite:
         """Interior knot velocities and accelerations (n, B, m - 1, 2) (C4 at the knots)."""
         n, (bsz, m) = self.n, g.shape
         gp = g[:, :, None] ** _RANGE[1:5]  # g, g^2, g^3, g^4: (B, m, 4)
-        g2, g3 = gp[:, :, 1], gp[:, :, 2]
         feats = np.concatenate((gp[:, :-1, :3], gp[:, 1:, :3]), axis=-1)
         band = (feats.reshape(-1, 6) @ _QUINTIC_BAND).reshape(bsz, m - 1, 4, 2)
         band = band.transpose(2, 0, 1, 3)  # (4: diag, off1, off2, off3; B; m-1; 2: v, a)
@@ -490,9 +553,11 @@ class _Hermite:
         # the Jacobi-scaled matrix whether or not it is scaled (van der Sluis, Demmel).
         ab = band[::-1]
         seg = self.delta[..., None] * gp[:, :, 3:1:-1]  # (n, B, m, 2): g^4 D, g^3 D
-        rhs = seg[:, :, :-1] * _RHS_LEFT + seg[:, :, 1:] * _RHS_RIGHT
+        rhs = seg[:, :, :-1] * _RHS_LEFT
+        rhs += seg[:, :, 1:] * _RHS_RIGHT
         if not self.zero_ends:  # known boundary derivatives move to the right-hand side
             v0, a0, v1, a1 = self.v0, self.a0, self.v1, self.a1
+            g2, g3 = gp[:, :, 1], gp[:, :, 2]
             rhs[:, :, 0, 0] -= 168.0 * g3[:, 0] * v0 + 24.0 * g2[:, 0] * a0
             rhs[:, :, 0, 1] -= -24.0 * g2[:, 0] * v0 - 3.0 * g[:, 0] * a0
             rhs[:, :, -1, 0] -= 168.0 * g3[:, -1] * v1 - 24.0 * g2[:, -1] * a1
@@ -506,8 +571,10 @@ class _Hermite:
             )
         # Pivots of the Jacobi-scaled matrix, u_jj^2 / a_jj: 1 / min pivot bounds its 2-norm
         # condition number from below.
-        estimate = 1.0 / np.minimum.reduce((factor[3] * factor[3] / diag).reshape(bsz, -1), axis=1)
-        if not (estimate <= _PIVOT_LIMIT).all():
+        pivots = factor[3] * factor[3]
+        pivots /= diag
+        if not np.minimum.reduce(pivots, axis=None) * _PIVOT_LIMIT >= 1.0:  # False for NaN
+            estimate = 1.0 / np.minimum.reduce(pivots.reshape(bsz, -1), axis=1)
             bad = ~(estimate <= _PIVOT_LIMIT)
             raise SplineError(
                 "ill-conditioned intervals: the quintic spline system has an estimated "
@@ -520,22 +587,28 @@ class _Hermite:
         """Per-segment power coefficients in ``tau = (t - t_i) / dt_i`` for dt (B, m).
 
         Returns:
-            (n, B, m, p + 1) with ``q(t_i + tau dt_i) = sum_k d_k tau^k``.
+            (p + 1, n, B, m) with ``q(t_i + tau dt_i) = sum_k d_k tau^k``.
         """
         n, m, p = self.n, self.m, self.degree
         bsz = dt.shape[0]
         c = 2 if p == 5 else 1  # knot derivatives per knot
-        knots = np.empty((n, bsz, m + 1, c))
-        knots[:, :, 0] = self.knot_start
-        knots[:, :, m] = self.knot_end
+        if self.zero_ends:
+            knots = np.zeros((n, bsz, m + 1, c))
+        else:
+            knots = np.empty((n, bsz, m + 1, c))
+            knots[:, :, 0] = self.knot_start
+            knots[:, :, m] = self.knot_end
         if m > 1:
             g = 1.0 / dt
             knots[:, :, 1:m] = self._quintic_knots(g, batched) if p == 5 else self._cubic_knots(
                 g, batched
             )
-        hs = dt[:, :, None] ** _RANGE[1 : c + 1]  # dt, dt^2: (B, m, c)
-        feats = np.concatenate((knots[:, :, :-1] * hs, knots[:, :, 1:] * hs), axis=-1)
-        cp = (feats.reshape(-1, 2 * c) @ self.table_dynamic).reshape(n, bsz, m, p + 1)
+        hs = dt[:, :, None, None] ** _RANGE[1 : c + 1]  # dt, dt^2: (B, m, 1, c)
+        # Both ends of every segment, (n, B, m, 2, c): a view of overlapping windows.
+        st = knots.strides
+        ends = np.ndarray((n, bsz, m, 2, c), float, knots, 0, st[:3] + st[2:])
+        feats = ends * hs  # [v_i dt, a_i dt^2, v_i+1 dt, a_i+1 dt^2]
+        cp = (self.table_dynamic.T @ feats.reshape(-1, 2 * c).T).reshape(p + 1, n, bsz, m)
         cp += self.static
         return cp
 
@@ -550,230 +623,452 @@ def _clip01(x: FloatArray) -> FloatArray:
     return np.fmax(np.fmin(x, 1.0), 0.0)
 
 
-def _horner(c: FloatArray, x: FloatArray) -> FloatArray:
-    """Polynomial values ``sum_k c[k, r] x[..., r]^k`` for c (d + 1, R), x (P, R) -> (P, R)."""
-    deg = c.shape[0] - 1
-    out = c[deg] * x
-    out += c[deg - 1]
-    for k in range(deg - 2, -1, -1):
-        out *= x
-        out += c[k]
-    return out
+def _horner(
+    c: FloatArray | Sequence[FloatArray], x: FloatArray, out: FloatArray | None = None
+) -> FloatArray:
+    """Polynomial values ``sum_k c[k] x^k``; coefficients c[0..d] broadcast with x."""
+    deg = len(c) - 1
+    acc = c[deg] * x
+    for k in range(deg - 1, 0, -1):
+        acc += c[k]
+        acc *= x
+    if out is None:
+        acc += c[0]
+        return acc
+    return np.add(acc, c[0], out=out)
 
 
-def _polyval_rows(c: FloatArray, x: FloatArray) -> FloatArray:
-    """``sum_k c[r, k] x[r]^k`` for coefficient rows c (R, d + 1) and x (R,)."""
-    if x.size > 256:  # long arrays: Horner streams columns, cheaper than powers
-        return _horner(np.ascontiguousarray(c.T), x[None, :])[0]
-    return _vecdot(x[:, None] ** _RANGE[: c.shape[1]], c)
+# The arrays of one candidate are short, and numpy's broadcasting then costs more than the
+# arithmetic: operands with fewer values than this are tiled to a common shape instead.
+_TILE_BELOW = 2048
 
 
-def _value_and_slope(c2: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """f(x) and f'(x) per row; c2 (R, 2, d + 1) holds the coefficients of f and of f'."""
-    if x.size > 256:  # long arrays: Horner streams columns, cheaper than powers
-        xc = x[:, None]
-        out = c2[:, :, -1] * xc
-        for k in range(c2.shape[2] - 2, -1, -1):
-            out += c2[:, :, k]
-            if k:
-                out *= xc
-        return out[:, 0], out[:, 1]
-    powers = x[:, None] ** _RANGE[: c2.shape[2]]  # short arrays: fewer numpy calls
-    out = _vecdot(powers[:, None, :], c2)
-    return out[:, 0], out[:, 1]
+def _tiled(c2: FloatArray, points: int) -> FloatArray:
+    """Coefficients (d + 1, 2, R) repeated for ``points`` evaluation points per segment.
+
+    Returns (d + 1, 2, points, R): a copy for short arrays, a broadcasting view otherwise.
+    """
+    if points * c2.shape[-1] >= _TILE_BELOW:
+        return c2[:, :, None, :]
+    return c2[:, :, None, :].repeat(points, axis=2)
 
 
-def _vecdot(a: FloatArray, b: FloatArray) -> FloatArray:
-    return np.einsum("...i,...i->...", a, b)
-
-
-if hasattr(np, "vecdot"):  # numpy >= 2.0
-    _vecdot = np.vecdot  # type: ignore[assignment]  # noqa: F811
+def _paired(x: FloatArray) -> FloatArray:
+    """Two copies of x (2, ...), for a stacked evaluation of f and f'; x itself if long."""
+    if x.size >= _TILE_BELOW:
+        return x
+    return np.array((x, x))
 
 
 def _newton(
-    c: FloatArray, lo: FloatArray, hi: FloatArray, flo: FloatArray, fhi: FloatArray
+    c2: FloatArray | Sequence[FloatArray],
+    e: FloatArray,
+    o: FloatArray,
+    fe: FloatArray,
+    fo: FloatArray,
+    de: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    solve: NDArray[np.bool_] | None = None,
 ) -> FloatArray:
-    """The root of f (coefficient rows c (R, d + 1)) in each bracket [lo, hi], flo * fhi < 0.
+    """The root of f in each bracket with ends e, o where fe * fo < 0.
 
-    On each bracket f is monotone and of one convexity. The first iterate is the chord point
-    and its Newton step lands on the Fourier side of the root (where f f'' > 0), or beyond
-    the bracket and is clipped to the bracket end on that side, because the tangent of a
-    convex function lies below it; from there Newton's iterates stay on that side and
-    converge monotonically. Iterates are clipped to the bracket against rounding.
+    Args:
+        c2: coefficients (d + 1, 2, E) of f and of f' (f' padded with a zero top row), or
+            the sequence of its d + 1 rows.
+        e: the flat end of each bracket (E,): the end with the smaller |f'| where the
+            caller knows it (a jerk or acceleration root), else either end.
+        o: the other end (E,).
+        fe: f at e (E,).
+        fo: f at o (E,).
+        de: f' at e (E,).
+        lo: the lower end of each bracket, ``min(e, o)`` (E,).
+        hi: the upper end, ``max(e, o)`` (E,).
+        solve: boolean mask (E,) of the brackets to solve (all when None); the others get
+            some point of their bracket and cost no iterations.
+
+    Returns:
+        The roots (E,), each in its bracket.
+
+    On each bracket f is monotone and of one convexity. The first iterate is the root of
+    the quadratic that matches f at both ends and f' at the flat end (where Newton from afar
+    would only halve its distance to a root nearby each step). Its Newton step lands on the
+    Fourier side of the root (where f f'' > 0), or beyond the bracket and is clipped to the
+    bracket end on that side, because the tangent of a convex function lies below it; from
+    there Newton's iterates stay on that side and converge monotonically. The result is
+    clipped to the bracket against rounding.
 
     The root is wanted for the value of the antiderivative F there (a peak of F), so an entry
     stops once the Newton estimate of the remaining change of F, ``|f * step|``, is below
-    ``_NEWTON_RTOL`` of F's variation over the bracket; simple roots take a few iterations
+    ``_NEWTON_RTOL`` of F's variation over the bracket; simple roots take three evaluations
     and near-multiple roots (where F is flat) stop before the root itself is resolved.
-    Unfinished entries go on alone once they are at most half.
+    Short problems iterate on every entry until all are done (fewer numpy calls); long ones
+    go on with the unfinished entries alone once they are at most half.
     """
-    deg = c.shape[1] - 1
-    c2 = np.empty((c.shape[0], 2, deg + 1))
-    c2[:, 0] = c
-    c2[:, 1, :deg] = c[:, 1:] * _RANGE[1 : deg + 1]
-    c2[:, 1, deg] = 0.0
-    width = hi - lo
-    x = lo - flo * width / (fhi - flo)  # chord point
-    tol = _NEWTON_RTOL * np.fmax(np.abs(flo), np.abs(fhi)) * width
+    w = o - e  # signed: the model's variable t runs from e (t = 0) to o (t = 1)
+    rise = fo - fe
+    b = de * w
+    # q(t) = fe + b t + (rise - b) t^2 has one root in [0, 1] (q(0) q(1) < 0):
+    # t = -2 fe / (b + sign(fo) sqrt(b^2 - 4 (rise - b) fe)). Rounding may put it just
+    # outside [0, 1]; the first step is clipped to the bracket anyway.
+    fe2 = fe + fe
+    k = rise - b
+    k *= fe2
+    k += k
+    disc = b * b
+    disc -= k
+    den = np.copysign(np.sqrt(disc), fo)
+    den += b
+    x = fe2 * w
+    x /= den
+    x = e - x
+    tol = np.abs(rise * w)  # between max(|fe|, |fo|) |w| and twice that
+    tol *= _NEWTON_RTOL / 2
+    if solve is not None:
+        tol /= solve  # unsolved entries: inf, done at once
+    lo0, hi0 = lo, hi
+    rows = [c2[k] for k in range(len(c2))]
+    xx = _paired(x)
     result = x
     active: NDArray[np.intp] | None = None
     for it in range(_NEWTON_MAX_ITER):
-        f, slope = _value_and_slope(c2, x)
-        step = f / slope
-        x = np.fmin(np.fmax(x - step, lo), hi)
-        if it < 2:  # the chord step, then at least one monotone step
+        fd = _horner(rows, xx)
+        f = fd[0]
+        step = f / fd[1]
+        if it == 0:  # the start's step may leave the bracket; later ones stay inside
+            xx = _paired(np.fmin(np.fmax(x - step, lo), hi))  # NaN (0 / 0 at a double root) -> lo
+        else:
+            xx = xx - step
+        if it < _NEWTON_FORCED:
             continue
-        done = np.abs(f * step) <= tol
+        undone = (np.abs(f * step) > tol).nonzero()[0]  # NaN (f = f' = 0) counts as done
+        x = xx[0] if xx.ndim > step.ndim else xx
         if active is None:
             result = x
         else:
             result[active] = x
-        left = done.size - np.count_nonzero(done)
-        if not left:
+        if not undone.size:
             break
-        if left <= done.size // 2:
-            keep = np.flatnonzero(~done)
-            active = keep if active is None else active[keep]
-            x, lo, hi, tol, c2 = x[keep], lo[keep], hi[keep], tol[keep], c2[keep]
-    return result
+        if x.size > _NEWTON_SHRINK and undone.size <= x.size // 2:
+            active = undone if active is None else active[undone]
+            xx = xx[..., undone]
+            tol = tol[undone]
+            rows = [r[..., undone] for r in rows]
+    return np.fmin(np.fmax(result, lo0), hi0)
 
 
-def _cubic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
+def _reduce_runs(ufunc: np.ufunc, x: FloatArray, groups: int, out: FloatArray) -> None:
+    """``ufunc.reduce`` of x (R,) over each of ``groups`` consecutive runs, into out (groups).
+
+    numpy reduces a short, contiguous last axis slowly when there are many of them (tens of
+    nanoseconds a value); transposed to the first axis of a copy, the runs reduce fast.
+    """
+    runs = x.reshape(groups, -1)
+    flat = out.reshape(-1)  # a view: out is contiguous
+    if runs.shape[1] < 64 and runs.size > 256:
+        ufunc.reduce(np.ascontiguousarray(runs.T), out=flat)
+    else:
+        ufunc.reduce(runs, axis=1, out=flat)
+
+
+def _cubic_peaks(
+    cp: FloatArray,
+    groups: int,
+    ends: tuple[FloatArray, FloatArray] | None = None,
+    out: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Extremes of cubic segments, normalized units; cp (4, R), segments grouped by ``groups``.
 
-    Returns position min and max per group, and |velocity|, |acceleration|, |jerk| maxima
-    per segment, all in the normalized variable tau.
-    """
-    d1, d2, d3 = cp[1], cp[2], cp[3]
-    jerk = np.abs(6.0 * d3)  # constant per segment
-    a_start = 2.0 * d2
-    acc = np.fmax(np.abs(a_start), np.abs(a_start + 6.0 * d3))  # linear: the ends
-    # Velocity is quadratic: the ends and the vertex tau = -d2 / (3 d3).
-    c2 = 3.0 * d3
-    c1 = 2.0 * d2
-    tau = _clip01(-d2 / c2)
-    v_end = d1 + c1 + c2
-    v_mid = d1 + tau * (c1 + c2 * tau)
-    vel = np.fmax(np.fmax(np.abs(d1), np.abs(v_end)), np.abs(v_mid))
-    # Position: the ends and the real roots of the velocity (stable quadratic formula).
-    sq = np.sqrt(c1 * c1 - 4.0 * c2 * d1)
-    big = -0.5 * (c1 + np.copysign(sq, c1))
-    pts = np.empty((4, cp.shape[1]))
-    pts[0] = 0.0
-    pts[1] = 1.0
-    pts[2] = _clip01(big / c2)
-    pts[3] = _clip01(d1 / big)
-    pos = _horner(cp, pts)
-    pmin = np.minimum.reduce(np.minimum.reduce(pos).reshape(groups, -1), axis=1)
-    pmax = np.maximum.reduce(np.maximum.reduce(pos).reshape(groups, -1), axis=1)
-    return pmin, pmax, vel, acc, jerk
+    Args:
+        cp: power coefficients (4, R) of R segments in the normalized variable tau.
+        groups: the segments form ``groups`` consecutive runs of equal length (the joints
+            of the candidates) over which the position extremes are taken.
+        ends: position minimum and maximum over each group's segment ends (groups,), when
+            known (the via points); None takes them from cp.
+        out: where to write the position min and max (2, groups), if given.
 
-
-def _quintic_peaks(cp: FloatArray, groups: int) -> tuple[FloatArray, ...]:
-    """Extremes of quintic segments, normalized units; cp (6, R), segments grouped by ``groups``.
-
-    Returns position min and max per group, and |velocity|, |acceleration|, |jerk| maxima
-    per segment, all in the normalized variable tau.
+    Returns:
+        position min and max per group (groups,), and the |velocity|, |acceleration|,
+        |jerk| maxima per segment (3, R), all in the normalized variable tau.
     """
     n_seg = cp.shape[1]
+    d1, d2, d3 = cp[1], cp[2], cp[3]
+    peaks = np.empty((3, n_seg))
+    c2 = 3.0 * d3
+    np.abs(c2 + c2, out=peaks[2])  # jerk: constant per segment
+    c1 = d2 + d2  # acceleration at the start, and the linear velocity coefficient
+    np.fmax(np.abs(c1), np.abs(c1 + (c2 + c2)), out=peaks[1])  # linear: the ends
+    # Velocity is quadratic: the ends and the vertex tau = -d2 / (3 d3).
+    tau = _clip01(-d2 / c2)
+    v_end = d1 + c1
+    v_end += c2
+    v_mid = c2 * tau
+    v_mid += c1
+    v_mid *= tau
+    v_mid += d1
+    np.fmax(np.fmax(np.abs(d1), np.abs(v_end)), np.abs(v_mid), out=peaks[0])
+    # Position: the ends and the real roots of the velocity (stable quadratic formula).
+    big = np.copysign(np.sqrt(c1 * c1 - 4.0 * c2 * d1), c1)
+    big += c1
+    big *= -0.5
+    n_pts = 4 if ends is None else 2
+    pts = np.empty((n_pts, n_seg))
+    if ends is None:
+        pts[2] = 0.0
+        pts[3] = 1.0
+    pts[0] = _clip01(big / c2)
+    pts[1] = _clip01(d1 / big)
+    coef = cp[:, None, :]
+    if n_pts * n_seg < _TILE_BELOW:
+        coef = coef.repeat(n_pts, axis=1)
+    pos = _horner(coef, pts)
+    pmin, pmax = np.empty((2, groups)) if out is None else out
+    _reduce_runs(np.minimum, np.minimum.reduce(pos), groups, pmin)
+    _reduce_runs(np.maximum, np.maximum.reduce(pos), groups, pmax)
+    if ends is not None:
+        np.fmin(pmin, ends[0], out=pmin)
+        np.fmax(pmax, ends[1], out=pmax)
+    return pmin, pmax, peaks
+
+
+def _quintic_derivatives(cp: FloatArray) -> FloatArray:
+    """Derivative coefficients (19, R) of quintic segments cp (6, R) (``_QUINTIC_DERIVATIVES``)."""
+    if cp.shape[1] <= 256:  # one product: fewer numpy calls
+        return _QUINTIC_DERIVATIVES @ cp
+    out = np.empty((19, cp.shape[1]))  # long arrays: a product would cost more than it saves
+    acc = out[0:8:2]
+    np.multiply(cp[2:], _ACC_FACTORS, out=acc)
+    np.multiply(acc[1:], _COLUMN[1:4], out=out[1:6:2])
+    np.multiply(cp[1:], _COLUMN[1:6], out=out[8:18:2])
+    out[9:17:2] = acc
+    out[7] = 0.0
+    out[17] = 0.0
+    np.multiply(out[3], -0.5, out=out[18])
+    return out
+
+
+def _pieces_tables(n_seg: int, pieces: int) -> tuple[NDArray[np.intp], ...]:
+    """Index tables for the pieces between consecutive breakpoints (pieces + 1, R).
+
+    For the flat index ``p * R + s`` of piece p of segment s: the flat indices into
+    (pieces + 1, R) of the piece's flat end and of its other end, and the segment s. The
+    flat end is an acceleration root (``pieces == 8``: row p + 1 for even p, p for odd p) or
+    a jerk root (``pieces == 4``: ``_A_FLAT_ROWS``).
+    """
+    key = (n_seg, pieces)
+    tables = _PIECES_TABLES.get(key)
+    if tables is None:
+        piece = np.repeat(np.arange(pieces), n_seg)
+        flat = np.arange(pieces * n_seg)
+        if pieces == 4:
+            e_row, o_row = _A_FLAT_ROWS[:4].take(piece), _A_OTHER_ROWS[:4].take(piece)
+        else:
+            odd = piece % 2
+            e_row, o_row = piece + 1 - odd, piece + odd
+        tables = (flat + n_seg * (e_row - piece), flat + n_seg * (o_row - piece), flat % n_seg)
+        for table in tables:
+            table.setflags(write=False)
+        if len(_PIECES_TABLES) < 64:
+            _PIECES_TABLES[key] = tables
+    return tables
+
+
+_PIECES_TABLES: dict[tuple[int, int], tuple[NDArray[np.intp], ...]] = {}
+_ENDS_01 = np.array([[0.0], [1.0]])
+_ACC_FACTORS = np.array([[2.0], [6.0], [12.0], [20.0]])  # (k + 1) (k + 2)
+# Acceleration pieces between consecutive breakpoints (5, R): rows of the flat end (a jerk
+# root: b1 for the first two pieces, b3 for the last two) and of the other end; a fifth,
+# empty piece [b4, b4] pads them to the shape of the breakpoints.
+_A_FLAT_ROWS = np.array([1, 1, 3, 3, 4])
+_A_OTHER_ROWS = np.array([0, 2, 2, 4, 4])
+
+
+def _quintic_peaks(
+    cp: FloatArray,
+    groups: int,
+    ends: tuple[FloatArray, FloatArray] | None = None,
+    out: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Extremes of quintic segments, normalized units; cp (6, R), like :func:`_cubic_peaks`."""
+    n_seg = cp.shape[1]
     per_group = n_seg // groups
-    cv = cp[1:] * _COLUMN[1:6]  # velocity coefficients (5, R)
-    ca = cv[1:] * _COLUMN[1:5]  # acceleration (4, R)
-    cj = ca[1:] * _COLUMN[1:4]  # jerk (3, R)
-    j0, j1, j2 = cj
-    ts = _clip01(-0.5 * j1 / j2)  # snap root: jerk extreme, acceleration inflection
-    sq = np.sqrt(j1 * j1 - 4.0 * j2 * j0)  # jerk roots: acceleration extremes
-    big = -0.5 * (j1 + np.copysign(sq, j1))
-    r1 = _clip01(big / j2)
-    r2 = _clip01(j0 / big)
-    lo12 = np.fmin(r1, r2)
-    hi12 = np.fmax(r1, r2)
-    mid = np.fmax(lo12, ts)
-    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1 (sorted snap and jerk roots): on each piece the
-    # acceleration is monotone and of one convexity; every jerk and acceleration extreme is
-    # a breakpoint.
-    bp = np.empty((5, n_seg))
-    bp[0] = 0.0
-    bp[4] = 1.0
-    np.fmin(lo12, ts, out=bp[1])
-    np.fmin(mid, hi12, out=bp[2])
-    np.fmax(mid, hi12, out=bp[3])
-    jerk = np.maximum.reduce(np.abs(_horner(cj, bp)))
-    av = _horner(ca, bp)
-    acc = np.maximum.reduce(np.abs(av))
+    derivs = _quintic_derivatives(cp)
+    aj = derivs[:8].reshape(4, 2, n_seg)  # acceleration and jerk, by power
+    va = derivs[8:18].reshape(5, 2, n_seg)  # velocity and acceleration, by power
+    j0, j2, half = derivs[1], derivs[5], derivs[18]  # half = -j1 / 2
+    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1, the sorted snap root (jerk extreme, acceleration
+    # inflection) and jerk roots (acceleration extremes, stable quadratic formula): on each
+    # piece the acceleration is monotone and of one convexity; every jerk and acceleration
+    # extreme is a breakpoint. Rows of s5: breakpoints, acceleration and jerk there.
+    s5 = np.empty((3, 5, n_seg))
+    bp = s5[0]
+    bp[0::4] = _ENDS_01  # tau = 0 and 1
+    np.divide(half, j2, out=bp[1])
+    disc = half * half
+    disc -= j2 * j0
+    big = np.copysign(np.sqrt(disc), half)
+    big += half
+    np.divide(big, j2, out=bp[2])
+    np.divide(j0, big, out=bp[3])
+    inner = bp[1:4]
+    np.fmin(inner, 1.0, out=inner)  # NaN (no such root) -> 1
+    np.fmax(inner, 0.0, out=inner)
+    if n_seg <= 64:
+        inner.sort(axis=0)
+    else:  # numpy sorts many 3-value columns slowly; a sorting network instead
+        low = np.fmin(bp[2], bp[3])
+        high = np.fmax(bp[2], bp[3])
+        mid = np.fmax(low, bp[1])
+        np.fmin(low, bp[1], out=bp[1])
+        np.fmin(mid, high, out=bp[2])
+        np.fmax(mid, high, out=bp[3])
+    short = 5 * n_seg < _TILE_BELOW
+    if short:  # rows (2, 5R) shared with the Newton iterations below
+        aj5 = _tiled(aj, 5).reshape(4, 2, -1)
+        _horner(aj5, _paired(bp.reshape(-1)), out=s5[1:].reshape(2, -1))
+    else:
+        _horner(_tiled(aj, 5), bp, out=s5[1:])
+    abs_aj = np.abs(s5[1:])
+    peaks = np.empty((3, n_seg))
+    np.maximum.reduce(abs_aj, axis=1, out=peaks[1:])  # |acceleration|, |jerk| maxima
     # Values within the rounding of their evaluation count as zero: a rest-to-rest end gives
     # A(1) ~ 1e-16 instead of 0, whose spurious sign change would be a triple root.
-    av[np.abs(av) <= _EVAL_NOISE * np.add.reduce(np.abs(ca))] = 0.0
-    # Acceleration roots, one per piece with a sign change: the velocity extremes.
-    roots = bp[:-1].copy()  # where a piece has no root: its start (a breakpoint)
-    piece, seg = np.nonzero(av[:-1] * av[1:] < 0.0)
-    if seg.size:
-        roots[piece, seg] = _newton(
-            ca.T[seg], bp[piece, seg], bp[piece + 1, seg], av[piece, seg], av[piece + 1, seg]
-        )
+    if short:  # (5 + 9, R): acceleration, velocity at the (merged) breakpoints
+        noise = _QUINTIC_NOISE_TILED @ np.abs(cp)
+        noise_a, noise_v = noise[:5], noise[5:]
+    else:  # (R,) each, broadcast
+        noise_a, noise_v = _QUINTIC_NOISE @ np.abs(cp)
+    acc = s5[1]
+    acc[abs_aj[0] <= noise_a] = 0.0
+    # Acceleration roots, one per piece with a sign change: the velocity extremes. Where a
+    # piece has none, any point of it will do (it only splits a monotone piece).
+    if short:
+        # Every piece at once, as rows 0..3 of (5, R) (row 4 is an empty piece [1, 1]), so
+        # that the breakpoints' coefficient tiles serve the Newton iterations too.
+        flat_end = s5.take(_A_FLAT_ROWS, axis=1).reshape(3, -1)
+        other = s5[:2].take(_A_OTHER_ROWS, axis=1).reshape(2, -1)
+        change = flat_end[1] * other[1] < 0.0
+        roots = _newton(
+            aj5, flat_end[0], other[0], flat_end[1], other[1], flat_end[2],
+            bp.reshape(-1), np.fmax(flat_end[0], other[0]), change,
+        ).reshape(5, n_seg)[:4]
+    else:  # the pieces with a sign change alone
+        roots = bp[:-1].copy()
+        idx = (acc[:-1] * acc[1:] < 0.0).reshape(-1).nonzero()[0]  # pieces (4, R), flattened
+        if idx.size:
+            e_flat, o_flat, seg_of = _pieces_tables(n_seg, 4)
+            flat = s5.reshape(3, -1)
+            at_e = flat.take(e_flat.take(idx), axis=1)
+            at_o = flat[:2].take(o_flat.take(idx), axis=1)
+            roots.reshape(-1)[idx] = _newton(
+                aj.take(seg_of.take(idx), axis=2), at_e[0], at_o[0], at_e[1], at_o[1], at_e[2],
+                flat[0].take(idx), flat[0].take(idx + n_seg),
+            )
     # Merged breakpoints, sorted by construction (b0 <= root0 <= b1 <= ... <= b4): on each
     # piece the velocity is monotone (split at acceleration roots) and of one convexity
-    # (split at jerk roots), and every velocity extreme is a breakpoint.
-    bp9 = np.empty((9, n_seg))
+    # (split at jerk roots), and every velocity extreme is a breakpoint. Rows of s9: the
+    # breakpoints, velocity and acceleration there.
+    s9 = np.empty((3, 9, n_seg))
+    bp9 = s9[0]
     bp9[0::2] = bp
     bp9[1::2] = roots
-    vv = _horner(cv, bp9)
-    vel = np.maximum.reduce(np.abs(vv))
-    vv[np.abs(vv) <= _EVAL_NOISE * np.add.reduce(np.abs(cv))] = 0.0
+    _horner(_tiled(va, 9), _paired(bp9), out=s9[1:])
+    vel = s9[1]
+    abs_v = np.abs(vel)
+    np.maximum.reduce(abs_v, out=peaks[0])
+    zeros = abs_v <= noise_v
+    vel[zeros] = 0.0
     # Position extremes: the via points, the velocity roots and velocity zeros at breakpoints.
-    p_end = np.add.reduce(cp)
-    pmin = np.minimum.reduce(np.fmin(cp[0], p_end).reshape(groups, per_group), axis=1)
-    pmax = np.maximum.reduce(np.fmax(cp[0], p_end).reshape(groups, per_group), axis=1)
-    piece, seg = np.nonzero(vv[:-1] * vv[1:] < 0.0)
-    zpiece, zseg = np.nonzero(vv[1:-1] == 0.0)  # a root exactly at an interior breakpoint
-    if seg.size or zseg.size:
+    pmin, pmax = np.empty((2, groups)) if out is None else out
+    if ends is None:
+        p_end = np.add.reduce(cp)
+        _reduce_runs(np.minimum, np.fmin(cp[0], p_end), groups, pmin)
+        _reduce_runs(np.maximum, np.fmax(cp[0], p_end), groups, pmax)
+    else:
+        pmin[...] = ends[0]
+        pmax[...] = ends[1]
+    idx = (vel[:-1] * vel[1:] < 0.0).reshape(-1).nonzero()[0]  # pieces (8, R), flattened
+    zero = zeros[1:-1].reshape(-1).nonzero()[0]  # a root exactly at an interior point
+    if idx.size or zero.size:
+        e_flat, o_flat, seg_of = _pieces_tables(n_seg, 8)
+        seg = seg_of.take(idx)
+        flat = s9.reshape(3, -1)
+        at_e = flat.take(e_flat.take(idx), axis=1)
+        at_o = flat[:2].take(o_flat.take(idx), axis=1)
         x = _newton(
-            cv.T[seg], bp9[piece, seg], bp9[piece + 1, seg], vv[piece, seg], vv[piece + 1, seg]
+            va.take(seg, axis=2), at_e[0], at_o[0], at_e[1], at_o[1], at_e[2],
+            np.fmin(at_e[0], at_o[0]), np.fmax(at_e[0], at_o[0]),
         )
-        if zseg.size:
-            seg = np.concatenate((seg, zseg))
-            x = np.concatenate((x, bp9[zpiece + 1, zseg]))
-        pv = _polyval_rows(cp.T[seg], x)
+        if zero.size:
+            seg = np.concatenate((seg, seg_of.take(zero)))
+            x = np.concatenate((x, bp9.reshape(-1).take(zero + n_seg)))
+        pv = _horner(cp.take(seg, axis=1), x)
         grp = seg // per_group
         np.minimum.at(pmin, grp, pv)
         np.maximum.at(pmax, grp, pv)
-    return pmin, pmax, vel, acc, jerk
+    return pmin, pmax, peaks
+
+
+@overload
+def _peaks_from_coefficients(
+    cp: FloatArray,
+    dt: FloatArray,
+    per_segment: Literal[False] = False,
+    ends: tuple[FloatArray, FloatArray] | None = None,
+) -> FloatArray: ...
+
+
+@overload
+def _peaks_from_coefficients(
+    cp: FloatArray,
+    dt: FloatArray,
+    per_segment: bool,
+    ends: tuple[FloatArray, FloatArray] | None = None,
+) -> FloatArray | tuple[FloatArray, ...]: ...
 
 
 def _peaks_from_coefficients(
-    cp: FloatArray, dt: FloatArray, per_segment: bool = False
-) -> tuple[FloatArray, ...]:
+    cp: FloatArray,
+    dt: FloatArray,
+    per_segment: bool = False,
+    ends: tuple[FloatArray, FloatArray] | None = None,
+) -> FloatArray | tuple[FloatArray, ...]:
     """Exact extremes of every joint of every candidate (call with numpy warnings off).
 
     Args:
-        cp: normalized segment coefficients (n, B, m, p + 1) (see ``_Hermite.coefficients``).
+        cp: normalized segment coefficients (p + 1, n, B, m) (see ``_Hermite.coefficients``).
         dt: interval durations (B, m) [s].
-
         per_segment: keep the derivative maxima of every segment.
+        ends: position minimum and maximum over the via points, each (n * B,) [rad], when
+            known; None takes them from cp.
 
     Returns:
-        position_min, position_max (n, B), and |velocity|, |acceleration|, |jerk| maxima,
-        each (n, B), or (n, B, m) with ``per_segment``.
+        position_min, position_max, and |velocity|, |acceleration|, |jerk| maxima: one
+        (5, n, B) array, or with ``per_segment`` a tuple of two (n, B) and three (n, B, m)
+        arrays.
     """
-    n, bsz, m, k = cp.shape
-    flat = np.ascontiguousarray(cp.reshape(-1, k).T)  # (p + 1, segments)
+    k, n, bsz, m = cp.shape
     kernel = _quintic_peaks if k == 6 else _cubic_peaks
-    pmin, pmax, vel, acc, jerk = kernel(flat, n * bsz)
-    g = 1.0 / dt
-    g2 = g * g
-    shape = (n, bsz, m)
-    vel = vel.reshape(shape) * g  # back to physical units
-    acc = acc.reshape(shape) * g2
-    jerk = jerk.reshape(shape) * (g2 * g)
-    if not per_segment:
-        vel, acc, jerk = (np.maximum.reduce(a, axis=-1) for a in (vel, acc, jerk))
-    return pmin.reshape(n, bsz), pmax.reshape(n, bsz), vel, acc, jerk
+    out = np.empty((5, n, bsz))
+    pmin, pmax, peaks = kernel(cp.reshape(k, -1), n * bsz, ends, out[:2].reshape(2, -1))
+    scale = np.empty((3, 1, bsz, m))  # back to physical units: 1 / dt, 1 / dt^2, 1 / dt^3
+    g = np.divide(1.0, dt, out=scale[0, 0])
+    np.multiply(g, g, out=scale[1, 0])
+    np.multiply(scale[1, 0], g, out=scale[2, 0])
+    peaks = peaks.reshape(3, n, bsz, m)
+    peaks *= scale
+    if per_segment:
+        return out[0], out[1], peaks[0], peaks[1], peaks[2]
+    _reduce_runs(np.maximum, peaks.reshape(-1), 3 * n * bsz, out[2:])
+    return out
 
 
-def _finite_or_raise(arrays: tuple[FloatArray, ...], batched: bool) -> None:
-    total = sum(float(a.sum()) for a in arrays)
-    if np.isfinite(total):
+def _finite_or_raise(arrays: FloatArray | tuple[FloatArray, ...], batched: bool) -> None:
+    if isinstance(arrays, np.ndarray):
+        total = float(np.add.reduce(arrays, axis=None))
+    else:
+        total = sum(float(np.add.reduce(a, axis=None)) for a in arrays)
+    if math.isfinite(total):
         return
     ok = np.isfinite(arrays[0])
     for arr in arrays[1:]:  # (n, B) or, per segment, (n, B, m)
@@ -812,6 +1107,8 @@ class PeakEvaluator:
         v0, v1, a0, a1, rest = _boundary_arrays(boundary, self.q_via.shape[1], self.degree)
         self.rest_to_rest = rest
         self._hermite = _Hermite(self.q_via, self.degree, v0, v1, a0, a1)
+        self._via_min = np.min(self.q_via, axis=0)
+        self._via_max = np.max(self.q_via, axis=0)
         # Candidates per chunk: temporaries stay cache-sized for long paths or big batches.
         self._chunk = max(1, _CHUNK_SEGMENTS // (self._hermite.m * self._hermite.n))
 
@@ -827,18 +1124,28 @@ class PeakEvaluator:
 
     def _evaluate(
         self, dt: FloatArray, batched: bool, per_segment: bool = False
-    ) -> tuple[FloatArray, ...]:
+    ) -> FloatArray | tuple[FloatArray, ...]:
         # Divisions by zero and overflow are expected (roots that do not exist go to NaN or
         # inf and are clipped away; overflowing peaks are caught below).
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return self._evaluate_quietly(dt, batched, per_segment)
 
+    def _ends(self, bsz: int) -> tuple[FloatArray, FloatArray]:
+        """Position minimum and maximum over the via points, (n * B,) (joint-major) [rad].
+
+        Not to be written to (the kernels copy them).
+        """
+        if bsz == 1:
+            return self._via_min, self._via_max
+        return np.repeat(self._via_min, bsz), np.repeat(self._via_max, bsz)
+
     def _evaluate_quietly(
         self, dt: FloatArray, batched: bool, per_segment: bool
-    ) -> tuple[FloatArray, ...]:
+    ) -> FloatArray | tuple[FloatArray, ...]:
+        out: FloatArray | tuple[FloatArray, ...]
         if dt.shape[0] <= self._chunk:
             cp = self._hermite.coefficients(dt, batched)
-            out = _peaks_from_coefficients(cp, dt, per_segment)
+            out = _peaks_from_coefficients(cp, dt, per_segment, self._ends(dt.shape[0]))
         else:
             parts = []
             for start in range(0, dt.shape[0], self._chunk):
@@ -849,8 +1156,13 @@ class PeakEvaluator:
                     if batched:  # re-raise with row numbers of the whole batch
                         self._hermite.coefficients(dt, batched)
                     raise exc
-                parts.append(_peaks_from_coefficients(cp, part, per_segment))
-            out = tuple(np.concatenate(p, axis=1) for p in zip(*parts, strict=True))
+                parts.append(
+                    _peaks_from_coefficients(cp, part, per_segment, self._ends(part.shape[0]))
+                )
+            if per_segment:
+                out = tuple(np.concatenate(p, axis=1) for p in zip(*parts, strict=True))
+            else:
+                out = np.concatenate(parts, axis=2)
         _finite_or_raise(out, batched)
         return out
 
@@ -867,8 +1179,12 @@ class PeakEvaluator:
             SplineError: bad dt, or intervals so disparate that the system is ill-conditioned.
         """
         arr = _check_dt(dt, self._hermite.m, batched=False)
-        out = self._evaluate(arr, batched=False)
-        return Peaks._trusted(tuple(o[:, 0] for o in out), self.rest_to_rest)
+        # One candidate is never chunked: the body of _evaluate, without its dispatch.
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            cp = self._hermite.coefficients(arr, False)
+            out = _peaks_from_coefficients(cp, arr, False, (self._via_min, self._via_max))
+        _finite_or_raise(out, False)
+        return Peaks._trusted(out[:, :, 0], self.rest_to_rest)
 
     def peaks_batch(self, dt: ArrayLike, *, per_segment: bool = False) -> PeakBatch:
         """Exact peaks of a batch of candidates.
@@ -1033,7 +1349,7 @@ class JointSpline:
         return self._curves[order](np.clip(x, 0.0, self.duration))
 
     def _segment_coefficients(self) -> tuple[FloatArray, FloatArray]:
-        """Normalized power coefficients (n, 1, m, p + 1) per segment, and dt (1, m) [s].
+        """Normalized power coefficients (p + 1, n, 1, m) per segment, and dt (1, m) [s].
 
         ``d_k = q^(k)(t_i) dt_i^k / k!`` from the derivative curves (Eq. 10) at the left knots.
         """
@@ -1044,7 +1360,7 @@ class JointSpline:
         for k in range(self.degree + 1):
             fact *= max(k, 1)
             cols.append(self._curves[k](t[:-1]) * (h[:, None] ** k / fact))  # (m, n)
-        cp = np.stack(cols, axis=-1).transpose(1, 0, 2)[:, None]  # (n, 1, m, p + 1)
+        cp = np.stack(cols).transpose(0, 2, 1)[:, :, None]  # (p + 1, n, 1, m)
         return np.ascontiguousarray(cp), h[None, :]
 
     def peaks(self) -> Peaks:
@@ -1053,7 +1369,7 @@ class JointSpline:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             out = _peaks_from_coefficients(cp, dt)
         _finite_or_raise(out, batched=False)
-        return Peaks._trusted(tuple(o[:, 0] for o in out), self.rest_to_rest)
+        return Peaks._trusted(out[:, :, 0], self.rest_to_rest)
 
 
 def interpolate(
