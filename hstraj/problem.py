@@ -196,14 +196,7 @@ class TimingProblem:
         dt = np.atleast_2d(np.asarray(dt, dtype=float))
         pk = self._peaks(dt)
         self.evaluations += dt.shape[0]
-        lim = self.limits
-        ratio = np.maximum.reduce(
-            [
-                (pk["velocity"] / lim.velocity).max(axis=1),
-                (pk["acceleration"] / lim.acceleration).max(axis=1),
-                (pk["jerk"] / lim.jerk).max(axis=1),
-            ]
-        )
+        ratio = np.maximum.reduce(_max_ratios(pk, self.limits))
         return Evaluation(dt, dt.sum(axis=1), ratio, self._position_excess(pk))
 
     def _position_excess(self, pk: dict[str, FloatArray]) -> FloatArray:
@@ -222,7 +215,7 @@ class TimingProblem:
         shape = np.atleast_2d(np.asarray(shape, dtype=float))
         pk = self._peaks(shape)
         self.evaluations += shape.shape[0]
-        return _scale_from_peaks(pk, self.limits)
+        return _scale_from_ratios(*_max_ratios(pk, self.limits))
 
     def evaluate(self, x: ArrayLike) -> Evaluation:
         """Evaluate candidates in the problem's limit mode.
@@ -236,18 +229,12 @@ class TimingProblem:
             return self.raw(x)
         pk = self._peaks(x)
         self.evaluations += x.shape[0]
-        s = _scale_from_peaks(pk, self.limits) * (1.0 + SCALE_MARGIN)
+        v, a, j = _max_ratios(pk, self.limits)
+        s = _scale_from_ratios(v, a, j) * (1.0 + SCALE_MARGIN)
         dt = x * s[:, None]
         # Stretching by s divides velocity by s, acceleration by s^2, jerk by s^3.
-        lim = self.limits
         with np.errstate(invalid="ignore"):  # inf / inf: a candidate the spline refused
-            ratio = np.maximum.reduce(
-                [
-                    (pk["velocity"] / lim.velocity).max(axis=1) / s,
-                    (pk["acceleration"] / lim.acceleration).max(axis=1) / s**2,
-                    (pk["jerk"] / lim.jerk).max(axis=1) / s**3,
-                ]
-            )
+            ratio = np.maximum.reduce([v / s, a / s**2, j / s**3])
         ratio = np.where(np.isfinite(s), ratio, np.inf)
         # The geometric path does not change with s, nor does its position range.
         return Evaluation(dt, dt.sum(axis=1), ratio, self._position_excess(pk))
@@ -343,11 +330,19 @@ def eq14_lower_bounds(q_via: ArrayLike, velocity: ArrayLike) -> FloatArray:
     return np.asarray((np.abs(np.diff(q, axis=0)) / np.asarray(velocity, dtype=float)).max(axis=1))
 
 
-def _scale_from_peaks(pk: dict[str, FloatArray], limits: Limits) -> FloatArray:
-    """s* = max(v/V, sqrt(a/A), cbrt(j/J)) over joints, for each candidate (B,)."""
-    v = (pk["velocity"] / limits.velocity).max(axis=1)
-    a = (pk["acceleration"] / limits.acceleration).max(axis=1)
-    j = (pk["jerk"] / limits.jerk).max(axis=1)
+def _max_ratios(
+    pk: dict[str, FloatArray], limits: Limits
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Largest peak / limit over joints of velocity, acceleration and jerk, each (B,)."""
+    return (
+        (pk["velocity"] / limits.velocity).max(axis=1),
+        (pk["acceleration"] / limits.acceleration).max(axis=1),
+        (pk["jerk"] / limits.jerk).max(axis=1),
+    )
+
+
+def _scale_from_ratios(v: FloatArray, a: FloatArray, j: FloatArray) -> FloatArray:
+    """s* = max(v/V, sqrt(a/A), cbrt(j/J)) of each candidate (B,), from `_max_ratios`."""
     s = np.maximum.reduce([v, np.sqrt(a), np.cbrt(j)])
     # A path where nothing moves has s* = 0: any timing is feasible; keep the shape as is.
     return np.where(s > 0, s, 1.0)

@@ -32,7 +32,7 @@ from scipy.optimize import OptimizeResult, minimize
 
 from hstraj.errors import PlanningError
 from hstraj.harmony import History, Status
-from hstraj.problem import TimingProblem
+from hstraj.problem import SCALE_MARGIN, TimingProblem
 
 FloatArray = NDArray[np.float64]
 
@@ -76,7 +76,7 @@ class _Tracker:
         r, excess = self.problem.segment_ratios(dt)
         self.nfev += dt.shape[0]
         # Every evaluated candidate, time-scaled, is a feasible timing: keep the best.
-        s = r.max(axis=1) * (1.0 + 1e-10)
+        s = r.max(axis=1) * (1.0 + SCALE_MARGIN)
         ok = excess <= 0.0
         if np.any(ok):
             totals = np.where(ok, dt.sum(axis=1) * np.where(s > 0, s, 1.0), np.inf)
