@@ -455,3 +455,12 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise ValueError(f"must be >= 1, got {value}")
     return value
+
+
+def write_results(data: dict[str, Any], markdown: str, out: Path, stem: str, quiet: bool) -> None:
+    """Write ``<stem>.json`` and ``<stem>.md`` into ``out``; print the markdown unless quiet."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / f"{stem}.json", data)
+    write_text(out / f"{stem}.md", markdown)
+    if not quiet:
+        print(markdown)

@@ -819,12 +819,7 @@ def analyse(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def _write(data: dict[str, Any], out: Path, quiet: bool) -> None:
-    md = build_markdown(data)
-    out.mkdir(parents=True, exist_ok=True)
-    C.write_json(out / "peers.json", data)
-    C.write_text(out / "peers.md", md)
-    if not quiet:
-        print(md)
+    C.write_results(data, build_markdown(data), out, "peers", quiet)
 
 
 if __name__ == "__main__":

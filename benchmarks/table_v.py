@@ -365,12 +365,7 @@ def analyse(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def _write(data: dict[str, Any], out: Path, quiet: bool) -> None:
-    md = build_markdown(data)
-    out.mkdir(parents=True, exist_ok=True)
-    C.write_json(out / "table_v.json", data)
-    C.write_text(out / "table_v.md", md)
-    if not quiet:
-        print(md)
+    C.write_results(data, build_markdown(data), out, "table_v", quiet)
 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
