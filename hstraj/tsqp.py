@@ -49,6 +49,9 @@ class _Budget(Exception):
 class _Tracker:
     """Counts evaluations, keeps the best feasible timing and the history."""
 
+    #: Constraint rows kept for SLSQP's repeated calls at one point (bounded memory).
+    CACHE_SIZE = 4096
+
     def __init__(
         self,
         problem: TimingProblem,
@@ -70,7 +73,16 @@ class _Tracker:
         self._cache: dict[bytes, FloatArray] = {}
 
     def segment_ratios(self, dt: FloatArray) -> FloatArray:
-        """Per-segment ratios (B, m) and position excess (B,) of a batch, counted."""
+        """Per-segment ratios (B, m) of a batch, counted; the constraint rows are cached."""
+        return self._evaluate(dt)[0]
+
+    def _evaluate(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Ratios r (B, m) and SLSQP constraint rows ``[1 - r, -excess]`` (B, m + 1) of a batch.
+
+        The values are returned, not only cached: a caller never reads back from the cache
+        what it just evaluated, so the cache's size bound (cleared before an insert that
+        would overflow it) cannot lose a row that is about to be used.
+        """
         if self.max_evals is not None and self.nfev + dt.shape[0] > self.max_evals:
             raise _Budget(Status.MAX_EVALS, f"evaluation budget max_evals={self.max_evals} used up")
         r, excess = self.problem.segment_ratios(dt)
@@ -96,24 +108,22 @@ class _Tracker:
                 self.callback(OptimizeResult(x=self.best_x, fun=self.best_f, nfev=self.nfev))
             except StopIteration:
                 raise _Budget(Status.CALLBACK, "stopped by the callback") from None
-        for row, ri, ei in zip(dt, r, excess, strict=False):
-            self._cache[row.tobytes()] = np.append(1.0 - ri, -ei)
-        if len(self._cache) > 4096:
+        g = np.concatenate([1.0 - r, -excess[:, None]], axis=1)
+        if len(self._cache) + dt.shape[0] > self.CACHE_SIZE:
             self._cache.clear()
-        return r
+        for row, gi in zip(dt, g, strict=True):
+            self._cache[row.tobytes()] = gi
+        return r, g
 
     def constraints(self, x: FloatArray) -> FloatArray:
-        key = x.tobytes()
-        if key not in self._cache:
-            self.segment_ratios(x[None, :])
-        return self._cache[key]
+        cached = self._cache.get(x.tobytes())
+        return cached if cached is not None else self._evaluate(x[None, :])[1][0]
 
     def jacobian(self, x: FloatArray) -> FloatArray:
         m = x.shape[0]
         h = 1e-7 * np.maximum(1.0, np.abs(x))
         xs = np.vstack([x, x + np.diag(h)])
-        self.segment_ratios(xs)
-        g = np.stack([self._cache[row.tobytes()] for row in xs])
+        g = self._evaluate(xs)[1]
         return np.asarray(((g[1:] - g[0]) / h[:, None]).T.reshape(-1, m))
 
     def history(self) -> History:

@@ -95,3 +95,37 @@ def test_refuses_moving_boundaries(case) -> None:
     b = Boundary(np.full(6, 0.01), np.zeros(6))
     with pytest.raises(PlanningError, match="rest-to-rest"):
         time_scaled_sqp(TimingProblem(q, lim, 5, b, limit_mode="penalty"))
+
+
+def _ur5_like_walk(rng: np.random.Generator, n_via: int, degree: int) -> TimingProblem:
+    """A random joint walk with the long-paths issue's UR5 limits (180, 300, 1500 deg/s^k)."""
+    q = np.radians(np.clip(np.cumsum(rng.uniform(-25, 25, (n_via, 6)), axis=0), -170, 170))
+    lim = Limits(np.radians([180.0] * 6), np.radians([300.0] * 6), np.radians([1500.0] * 6))
+    return TimingProblem(q, lim, degree)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_cache_overflow_between_a_batch_and_its_use(
+    rng: np.random.Generator, degree: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Regression: the constraint cache was cleared right after a Jacobian batch was inserted
+    and before it was read back (KeyError on paths of 20+ via points). A tiny cache makes
+    every batch overflow it; the run must still end on a feasible timing."""
+    import hstraj.tsqp as tsqp
+
+    monkeypatch.setattr(tsqp._Tracker, "CACHE_SIZE", 3)
+    problem = _ur5_like_walk(rng, 12, degree)
+    res = time_scaled_sqp(problem, max_evals=3000)
+    assert res.success
+    assert problem.raw(res.x[None, :]).feasible[0]
+    assert res.fun == pytest.approx(res.x.sum())
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_long_random_path_with_the_default_cache(rng: np.random.Generator, degree: int) -> None:
+    """200 via points: each Jacobian batch is 200 rows, so the 4096-row cache overflows."""
+    problem = _ur5_like_walk(rng, 200, degree)
+    res = time_scaled_sqp(problem, max_evals=9000)
+    assert res.success
+    assert res.nfev > 4096  # the cache overflowed at least once on the way
+    assert problem.raw(res.x[None, :]).feasible[0]
