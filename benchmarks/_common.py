@@ -4,7 +4,7 @@
   the inverse kinematics solved once (through `hstraj.planner.case_joint_via_points` and
   `case_limits`, as `hstraj.plan` does).
 - `exact_check`: the final verdict on a timing, made on a spline built afresh by
-  `hstraj.spline.interpolate` (peaks / limits <= 1 + 1e-9, position range).
+  `hstraj.spline.bspline.interpolate` (peaks / limits <= 1 + 1e-9, position range).
 - `RecordingProblem`: a `TimingProblem` that stamps (evaluations, wall time, CPU time) each
   time the best feasible total time improves; every optimizer of a comparison evaluates
   through one, so that time-to-target is measured the same way for all.
@@ -34,11 +34,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import hstraj.planner
-from hstraj.case import Case, bundled_case_path, load_case
 from hstraj.errors import CaseError, HstrajError, SplineError
-from hstraj.limits import Limits
-from hstraj.problem import RATIO_TOL, SCALE_MARGIN, TimingProblem
-from hstraj.spline import interpolate
+from hstraj.io.case import Case, bundled_case_path, load_case
+from hstraj.spline.bspline import interpolate
+from hstraj.timing.limits import Limits
+from hstraj.timing.problem import RATIO_TOL, SCALE_MARGIN, TimingProblem
 
 FloatArray = NDArray[np.float64]
 
@@ -88,7 +88,7 @@ def load_case_data(path: str | Path | None = None) -> CaseData:
     Args:
         path: the case file; None for the bundled QH165 case.
     """
-    from hstraj.robot import load_robot
+    from hstraj.kinematics.robot import load_robot
 
     case = load_case(bundled_case_path() if path is None else path)
     start = time.perf_counter()
@@ -378,7 +378,7 @@ def _clean(value: Any) -> Any:
 
 def write_json(path: Path, data: dict[str, Any]) -> Path:
     """Write data as indented JSON (atomically); NaN and inf become null."""
-    from hstraj.io import atomic_write_text
+    from hstraj.io.atomic import atomic_write_text
 
     text = json.dumps(_clean(data), indent=1, allow_nan=False) + "\n"
     return atomic_write_text(path, text)
@@ -386,7 +386,7 @@ def write_json(path: Path, data: dict[str, Any]) -> Path:
 
 def write_text(path: Path, text: str) -> Path:
     """Write a text file atomically."""
-    from hstraj.io import atomic_write_text
+    from hstraj.io.atomic import atomic_write_text
 
     return atomic_write_text(path, text)
 

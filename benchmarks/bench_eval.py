@@ -39,7 +39,7 @@ import numpy as np
 import scipy
 from scipy.interpolate import make_interp_spline
 
-from hstraj.spline import PeakEvaluator
+from hstraj.spline.evaluator import PeakEvaluator
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -53,9 +53,9 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 
 import hstraj.planner as planner
-from hstraj.harmony import HarmonyOptions
-from hstraj.limits import Limits
-from hstraj.spline import interpolate
+from hstraj.optimize.harmony import HarmonyOptions
+from hstraj.spline.bspline import interpolate
+from hstraj.timing.limits import Limits
 
 FloatArray = NDArray[np.float64]
 

@@ -39,7 +39,7 @@ import _common as C
 import numpy as np
 
 import hstraj.planner as planner
-from hstraj.problem import LIMIT_MODES, TimingProblem
+from hstraj.timing.problem import LIMIT_MODES, TimingProblem
 
 #: The paper's Table V (Sec. 5): mean run times [s] to reach T < 6.3 s, ten runs each.
 PAPER_MEAN_TIME = {"sqp": 112.8, "hs": 87.4, "nhs": 73.1}

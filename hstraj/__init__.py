@@ -17,18 +17,18 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from hstraj._version import __version__
-from hstraj.case import Case, bundled_case_path, bundled_robot_path, load_case
 from hstraj.errors import HstrajError
-from hstraj.limits import Boundary, Limits
+from hstraj.io.case import Case, bundled_case_path, bundled_robot_path, load_case
+from hstraj.timing.limits import Boundary, Limits
 
 if TYPE_CHECKING:
-    from hstraj.animation import export_html
-    from hstraj.ik import pose_from_xyz_rpy, solve_ik
+    from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
+    from hstraj.kinematics.robot import Robot, load_robot
     from hstraj.planner import PlanResult, plan, plan_joints
-    from hstraj.plotting import plot_profiles
-    from hstraj.robot import Robot, load_robot
-    from hstraj.spline import interpolate
+    from hstraj.spline.bspline import interpolate
     from hstraj.trajectory import Trajectory
+    from hstraj.viz.animation import export_html
+    from hstraj.viz.plotting import plot_profiles
 
 __all__ = [
     "Boundary",
@@ -53,16 +53,16 @@ __all__ = [
 ]
 
 _LAZY = {
-    "export_html": "hstraj.animation",
-    "solve_ik": "hstraj.ik",
-    "pose_from_xyz_rpy": "hstraj.ik",
+    "export_html": "hstraj.viz.animation",
+    "solve_ik": "hstraj.kinematics.ik",
+    "pose_from_xyz_rpy": "hstraj.kinematics.ik",
     "plan_joints": "hstraj.planner",
     "PlanResult": "hstraj.planner",
     "plan": "hstraj.planner",
-    "plot_profiles": "hstraj.plotting",
-    "Robot": "hstraj.robot",
-    "load_robot": "hstraj.robot",
-    "interpolate": "hstraj.spline",
+    "plot_profiles": "hstraj.viz.plotting",
+    "Robot": "hstraj.kinematics.robot",
+    "load_robot": "hstraj.kinematics.robot",
+    "interpolate": "hstraj.spline.bspline",
     "Trajectory": "hstraj.trajectory",
 }
 

@@ -7,7 +7,6 @@ interrupted); ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -15,9 +14,9 @@ from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
 from hstraj._version import __version__
-from hstraj.errors import HstrajError, OutputError
+from hstraj.errors import HstrajError
+from hstraj.io.outputs import DEFAULT_RATE, prepare_out, safe_dirname, write_outputs
 
-DEFAULT_RATE = 250.0
 # Kept equal to hstraj.planner.METHODS / DEFAULT_METHOD (a test checks) so that --help does
 # not import the numerical stack.
 METHODS = ("tsqp", "nhs", "ihs", "hs", "sqp")
@@ -152,9 +151,9 @@ def _one_line(text: str) -> str:
 def _cmd_ik(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from hstraj.case import load_case
+    from hstraj.io.case import load_case
+    from hstraj.kinematics.robot import load_robot
     from hstraj.planner import case_joint_via_points
-    from hstraj.robot import load_robot
 
     case = load_case(args.case)
     robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
@@ -168,11 +167,11 @@ def _cmd_ik(args: argparse.Namespace) -> int:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from hstraj.case import load_case
+    from hstraj.io.case import load_case
 
     case = load_case(args.case)
-    out = args.out if args.out is not None else Path("hstraj-out") / _safe_dirname(case.name)
-    _prepare_out(out)
+    out = args.out if args.out is not None else Path("hstraj-out") / safe_dirname(case.name)
+    prepare_out(out)
     result = _plan_one(case, args, args.spline)
     written = write_outputs(result, out, rate=args.rate, html=not args.no_html,
                             plots=not args.no_plots)
@@ -183,12 +182,12 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from hstraj.case import bundled_case_path, load_case
-    from hstraj.robot import load_robot
+    from hstraj.io.case import bundled_case_path, load_case
+    from hstraj.kinematics.robot import load_robot
 
     case = load_case(bundled_case_path())
     out: Path = args.out
-    _prepare_out(out)
+    prepare_out(out)
     robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
                        base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
     results = []
@@ -197,7 +196,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         result = _plan_one(case, args, spline, robot=robot)
         results.append(result)
         sub = out / spline
-        _prepare_out(sub)
+        prepare_out(sub)
         written = write_outputs(result, sub, rate=args.rate, html=not args.no_html,
                                 plots=not args.no_plots)
         if not args.quiet:
@@ -205,7 +204,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             print(f"wrote {len(written)} files to {sub}/")
         status = status or (0 if result.feasible else 1)
     if not args.no_plots:
-        from hstraj.plotting import plot_comparison
+        from hstraj.viz.plotting import plot_comparison
 
         plot_comparison(results, out / "comparison.png")
         if not args.quiet:
@@ -246,91 +245,6 @@ def _progress(
             bar.set_postfix_str(f"T={float(fun):.4f}s", refresh=False)
 
     return callback, bar.close
-
-
-def _safe_dirname(name: str) -> str:
-    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("._")
-    return keep or "case"
-
-
-def _prepare_out(out: Path) -> None:
-    """Create the output folder and check it is writable before any work is done."""
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"output path {out} exists and is not a folder; choose another --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(
-            f"cannot create output folder {out}: {exc.strerror}; choose another with --out"
-        ) from None
-    if not out.is_dir():
-        raise OutputError(f"output path {out} exists and is not a folder; choose another --out")
-    from hstraj.io import atomic_write_text
-
-    probe = out / ".hstraj-write-test"
-    atomic_write_text(probe, "")
-    probe.unlink()
-
-
-def write_outputs(
-    result: Any, out: Path, *, rate: float = DEFAULT_RATE, html: bool = True, plots: bool = True
-) -> list[Path]:
-    """Write result.json, trajectory.csv/.json, profiles.png/.svg and animation.html.
-
-    All or nothing: the files are written (each atomically) into a hidden staging folder
-    inside ``out`` and moved into ``out`` only once every one of them is complete, so a
-    failure at any stage (a plot, the HTML export, an interrupt) leaves no file of this run
-    behind.
-
-    Returns:
-        The paths written.
-
-    Raises:
-        OutputError: a file cannot be written (nothing of this run is left in ``out``).
-    """
-    import os
-    import shutil
-    import tempfile
-
-    from hstraj.io import atomic_write_text
-
-    names = ["result.json", "trajectory.csv", "trajectory.json"]
-    if plots:
-        names += ["profiles.png", "profiles.svg"]
-    if html and result.robot is not None:
-        names.append("animation.html")
-    for name in names:  # checked first: the final moves must not fail half-way
-        if (out / name).is_dir():
-            raise OutputError(
-                f"cannot write '{out / name}': the path is an existing folder; remove it or "
-                "choose another --out"
-            )
-    try:
-        stage = Path(tempfile.mkdtemp(prefix=".hstraj-stage-", dir=out))
-    except OSError as exc:
-        raise OutputError(
-            f"cannot write into output folder {out}: {exc.strerror}; choose another with --out"
-        ) from None
-    try:
-        atomic_write_text(stage / "result.json", json.dumps(result.to_dict(), indent=2) + "\n")
-        result.trajectory.to_csv(stage / "trajectory.csv", rate)
-        result.trajectory.to_json(stage / "trajectory.json", rate)
-        if plots:
-            from hstraj.plotting import plot_profiles
-
-            plot_profiles(result, path=stage / "profiles.png")
-        if html and result.robot is not None:
-            from hstraj.animation import export_result_html
-
-            export_result_html(result, stage / "animation.html")
-        for name in names:
-            try:
-                os.replace(stage / name, out / name)
-            except OSError as exc:
-                raise OutputError(f"cannot write '{out / name}': {exc.strerror}") from None
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    return [out / name for name in names]
 
 
 if __name__ == "__main__":  # pragma: no cover

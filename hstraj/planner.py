@@ -11,24 +11,26 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hstraj.case import Case, load_case
 from hstraj.errors import CaseError, PlanningError, SplineError
-from hstraj.harmony import HarmonyOptions, History, harmony_search
-from hstraj.limits import Boundary, Limits
-from hstraj.problem import LIMIT_MODES, RATIO_TOL, SCALE_MARGIN, TimingProblem
-from hstraj.spline import Peaks, interpolate, time_scale
-from hstraj.sqp import sqp
+from hstraj.io.case import Case, load_case
+from hstraj.optimize.base import History
+from hstraj.optimize.harmony import HarmonyOptions, harmony_search
+from hstraj.optimize.sqp import sqp
+from hstraj.optimize.tsqp import time_scaled_sqp
+from hstraj.spline.bspline import interpolate
+from hstraj.spline.peaks import Peaks, time_scale
+from hstraj.timing.limits import Boundary, Limits
+from hstraj.timing.problem import LIMIT_MODES, RATIO_TOL, SCALE_MARGIN, TimingProblem
 from hstraj.trajectory import Trajectory
-from hstraj.tsqp import time_scaled_sqp
 
 if TYPE_CHECKING:
-    from hstraj.robot import Robot
+    from hstraj.kinematics.robot import Robot
 
 FloatArray = NDArray[np.float64]
 
-#: "tsqp": hstraj's time-scaled SQP (fast, local; `hstraj.tsqp`); "nhs": the paper's new HS;
-#: "ihs": improved HS (Mahdavi et al. 2007); "hs": original HS (Geem et al. 2001); "sqp": the
-#: paper's SQP baseline (SLSQP from {2.0, ...}).
+#: "tsqp": hstraj's time-scaled SQP (fast, local; `hstraj.optimize.tsqp`); "nhs": the paper's
+#: new HS; "ihs": improved HS (Mahdavi et al. 2007); "hs": original HS (Geem et al. 2001);
+#: "sqp": the paper's SQP baseline (SLSQP from {2.0, ...}).
 METHODS = ("tsqp", "nhs", "ihs", "hs", "sqp")
 #: What `plan` and the command line use when no method / limit mode is named (the evidence
 #: for both choices is in benchmarks/results/peers.md and table_v.md).
@@ -172,7 +174,7 @@ def plan(
     Args:
         case: a `Case`, or the path of a TOML case file.
         spline: "quintic" or "cubic".
-        method: "tsqp" (default: hstraj's time-scaled SQP, see `hstraj.tsqp`), "nhs" (the
+        method: "tsqp" (default: hstraj's time-scaled SQP, see `hstraj.optimize.tsqp`), "nhs" (the
             paper's new HS), "ihs", "hs" or "sqp" (the paper's SQP baseline).
         seed: seed of the optimizer's random numbers (same seed, same result).
         limit_mode: "scaled" (default; time scaling, feasible by construction) or "penalty"
@@ -198,7 +200,7 @@ def plan(
     if not isinstance(case, Case):
         case = load_case(case)
     if robot is None:
-        from hstraj.robot import load_robot
+        from hstraj.kinematics.robot import load_robot
 
         robot = load_robot(
             case.robot.urdf,
@@ -251,7 +253,7 @@ def _case_via_points_and_note(case: Case, robot: Robot) -> tuple[FloatArray, str
                 key="via_points",
             )
         return case.via_q, ""
-    from hstraj.ik import pose_from_xyz_rpy, solve_ik
+    from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
 
     if case.via_xyz is None or case.via_rpy is None:
         raise CaseError("has no via points", file=case.path, key="via_points")

@@ -1,6 +1,6 @@
 """The planned joint trajectory: evaluation, uniform sampling, CSV and JSON export.
 
-A :class:`Trajectory` is a joint spline (``hstraj.spline.JointSpline``, or anything with the
+A :class:`Trajectory` is a joint spline (``hstraj.spline.bspline.JointSpline``, or anything with the
 same interface) plus the names of the joints it drives. It answers ``traj(t, order)`` with
 shape ``(len(t), n_joints)`` like ``scipy.interpolate.BSpline(x, nu)``, samples itself on
 a uniform time grid, and writes the samples for a controller:
@@ -11,7 +11,7 @@ a uniform time grid, and writes the samples for a controller:
 - JSON: a ROS ``trajectory_msgs/JointTrajectory`` (ROS 2 field names), see
   :meth:`Trajectory.to_json`.
 
-Both writes are atomic (:mod:`hstraj.io`).
+Both writes are atomic (:mod:`hstraj.io.atomic`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import OutputError, SplineError
-from hstraj.io import atomic_write_text
+from hstraj.io.atomic import atomic_write_text
 
 FloatArray = NDArray[np.float64]
 
@@ -189,7 +189,9 @@ class Trajectory:
     def __init__(self, spline: _SplineLike, joint_names: Sequence[str]) -> None:
         for attr in ("degree", "via_times", "duration"):
             if not hasattr(spline, attr):
-                raise SplineError(f"the spline has no '{attr}'; pass a hstraj.spline.JointSpline")
+                raise SplineError(
+                    f"the spline has no '{attr}'; pass a hstraj.spline.bspline.JointSpline"
+                )
         if not callable(spline):
             raise SplineError("the spline is not callable as spline(t, order)")
         duration = float(spline.duration)

@@ -122,7 +122,7 @@ solution (the first from the case's `[ik] seed`), so every via point lies on the
 branch (the analogue of the paper's Table IV). `plan` does the same internally.
 """),
     code('''
-from hstraj.ik import pose_from_xyz_rpy, solve_ik
+from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
 
 robot = hstraj.load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
                           base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
@@ -178,7 +178,7 @@ Position, velocity, acceleration and jerk of every joint, with the limits dashed
 layout of the paper's Figures 4-7). Pass `path=` to `plot_profiles` to save PNG and SVG.
 """),
     code('''
-from hstraj.plotting import plot_profiles
+from hstraj.viz.plotting import plot_profiles
 
 plot_profiles(result)
 '''),
@@ -198,7 +198,7 @@ print(f"{samples.n_samples} samples at 250 Hz; largest sampled |velocity| / limi
       f"{(np.abs(samples.velocity).max(axis=0) / result.limits.velocity).max():.3f}")
 '''),
     code('''
-from hstraj.animation import export_result_html
+from hstraj.viz.animation import export_result_html
 
 page_path = export_result_html(result, OUT / "qh165_quintic.html")
 print(f"saved {page_path} ({page_path.stat().st_size / 1e6:.1f} MB)")
@@ -254,7 +254,7 @@ cost = results["quintic"].total_time / results["cubic"].total_time - 1
 print(f"the quintic takes {100 * cost:.1f} % longer")
 ''', "times"),
     code('''
-from hstraj.plotting import plot_comparison
+from hstraj.viz.plotting import plot_comparison
 
 plot_comparison(list(results.values()))
 '''),
@@ -474,9 +474,9 @@ pose is out of reach.
 {BUDGET_NOTE}
 """),
     code(setup(page=True, imports=(
-        "from hstraj.animation import export_result_html",
-        "from hstraj.case import case_from_dict",
-        "from hstraj.plotting import plot_profiles",
+        "from hstraj.viz.animation import export_result_html",
+        "from hstraj.io.case import case_from_dict",
+        "from hstraj.viz.plotting import plot_profiles",
     ))),
     md("""
 ## UR5: a rectangle with the tool pointing down

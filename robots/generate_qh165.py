@@ -50,8 +50,8 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # run as a script from a source tree: import hstraj from here
 
-from hstraj.dh import dh_transform  # noqa: E402
-from hstraj.io import atomic_write_bytes  # noqa: E402
+from hstraj.io.atomic import atomic_write_bytes  # noqa: E402
+from hstraj.kinematics.dh import dh_transform  # noqa: E402
 
 DEFAULT_CASE = ROOT / "hstraj" / "data" / "qh165_spot_weld.toml"
 DEFAULT_OUTPUTS = (

@@ -28,15 +28,15 @@ def case_path() -> Path:
 @pytest.fixture(scope="module")
 def case(case_path: Path) -> dict:
     """The QH165 case as raw TOML data (degrees, as in the file)."""
-    from hstraj.case import tomllib
+    from hstraj.io.case import tomllib
 
     with open(case_path, "rb") as f:
         return tomllib.load(f)
 
 
 @pytest.fixture(scope="module")
-def qh165():  # -> hstraj.robot.Robot (imported lazily: pinocchio)
+def qh165():  # -> hstraj.kinematics.robot.Robot (imported lazily: pinocchio)
     """The QH165 robot loaded from robots/qh165.urdf."""
-    from hstraj.robot import load_robot
+    from hstraj.kinematics.robot import load_robot
 
     return load_robot(QH165)

@@ -1,7 +1,7 @@
-"""Tests of hstraj.animation: one self-contained HTML file, its animation, a real browser.
+"""Tests of hstraj.viz.animation: one self-contained HTML file, its animation, a real browser.
 
 Independent references: the tool path and via spheres are checked against the D-H forward
-kinematics of the case (hstraj.dh, not Pinocchio) and against the case's Cartesian via
+kinematics of the case (hstraj.kinematics.dh, not Pinocchio) and against the case's Cartesian via
 points; the end-to-end test renders the page in headless Chromium and looks at pixels.
 """
 
@@ -21,11 +21,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from hstraj.animation import build_html, export_html, export_result_html
-from hstraj.case import load_case
-from hstraj.dh import dh_forward
 from hstraj.errors import JointNotFound, OutputError, RobotError
+from hstraj.io.case import load_case
+from hstraj.kinematics.dh import dh_forward
 from hstraj.trajectory import Trajectory, sample_times
+from hstraj.viz.animation import build_html, export_html, export_result_html
 
 from .conftest import BUNDLED_CASE
 from .test_trajectory import NAMES, make_spline
@@ -51,7 +51,7 @@ def case():
 
 @pytest.fixture(scope="module")
 def robot(case):
-    from hstraj.robot import load_robot
+    from hstraj.kinematics.robot import load_robot
 
     spec = case.robot
     return load_robot(

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 import hstraj
-from hstraj.cli import main, write_outputs
+from hstraj.cli import main
 from hstraj.errors import (
     CaseError,
     FrameNotFound,
@@ -40,8 +40,9 @@ from hstraj.errors import (
     RobotError,
     SplineError,
 )
-from hstraj.limits import Limits
+from hstraj.io.outputs import write_outputs
 from hstraj.planner import plan_joints
+from hstraj.timing.limits import Limits
 
 from .conftest import BUNDLED_CASE, ROOT
 
@@ -376,7 +377,7 @@ def test_output_folder_refusing_writes(
     """The same as above for any user: the OS refuses every new file in the folder (EACCES)."""
     import errno
 
-    import hstraj.io
+    import hstraj.io.atomic
 
     out = tmp_path / "locked"
     real_open = os.open
@@ -386,7 +387,7 @@ def test_output_folder_refusing_writes(
             raise PermissionError(errno.EACCES, "Permission denied", str(path))
         return real_open(path, flags, *args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(hstraj.io.os, "open", refusing_open)
+    monkeypatch.setattr(hstraj.io.atomic.os, "open", refusing_open)
     case = tmp_path / "case.toml"
     case.write_text(GOOD, encoding="utf-8")
     code, _, err = run_cli(["plan", str(case), "--out", str(out), *FAST], capsys)
@@ -406,12 +407,12 @@ def test_failure_while_writing_leaves_no_file(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A writer failing after result.json and the samples are done: none of them stays."""
-    import hstraj.plotting
+    import hstraj.viz.plotting
 
     def broken(*args: object, **kwargs: object) -> None:
         raise OutputError("cannot write 'profiles.png': no space left on the device")
 
-    monkeypatch.setattr(hstraj.plotting, "plot_profiles", broken)
+    monkeypatch.setattr(hstraj.viz.plotting, "plot_profiles", broken)
     case = tmp_path / "case.toml"
     case.write_text(GOOD, encoding="utf-8")
     out = tmp_path / "out"
@@ -496,7 +497,7 @@ API_ONLY: list[tuple[str, Callable[[Path], object], type[HstrajError], tuple[str
      lambda tmp: hstraj.interpolate(Q, np.array([1.0, 0.0]), 5), SplineError, ("dt", "> 0")),
     ("interpolate degree 4", lambda tmp: hstraj.interpolate(Q, np.ones(2), 4), SplineError,
      ("degree must be 3 (cubic) or 5 (quintic)",)),
-    ("case_from_dict not a table", lambda tmp: hstraj.case.case_from_dict([1, 2]), CaseError,
+    ("case_from_dict not a table", lambda tmp: hstraj.io.case.case_from_dict([1, 2]), CaseError,
      ("table",)),
 ]
 

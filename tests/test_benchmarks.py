@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 import hstraj.planner as planner
-from hstraj.problem import TimingProblem
-from hstraj.spline import interpolate
+from hstraj.spline.bspline import interpolate
+from hstraj.timing.problem import TimingProblem
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 

@@ -1,4 +1,4 @@
-"""Tests of the case-file parser (hstraj.case)."""
+"""Tests of the case-file parser (hstraj.io.case)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hstraj.case import Case, bundled_case_path, case_from_dict, load_case, tomllib
 from hstraj.errors import CaseError
+from hstraj.io.case import Case, bundled_case_path, case_from_dict, load_case, tomllib
 
 from .conftest import SHARED_CASE
 

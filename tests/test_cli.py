@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hstraj.case import bundled_case_path
 from hstraj.cli import main
+from hstraj.io.case import bundled_case_path
 from hstraj.trajectory import read_csv, read_json
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hstraj.dh import dh_forward, dh_transform
 from hstraj.errors import RobotError
+from hstraj.kinematics.dh import dh_forward, dh_transform
 
 
 def rot_z(t: float) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hstraj.dh import dh_forward
+from hstraj.kinematics.dh import dh_forward
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -1,4 +1,4 @@
-"""Tests of the harmony search family (hstraj.harmony).
+"""Tests of the harmony search family (hstraj.optimize.harmony).
 
 Optima are checked against analytic answers or a brute-force grid, never against the code's
 own output; the mechanics (memory consideration, pitch adjustment, IHS schedule, the NHS line
@@ -15,15 +15,8 @@ from scipy import stats
 from scipy.optimize import minimize
 
 from hstraj.errors import PlanningError
-from hstraj.harmony import (
-    HarmonyOptions,
-    History,
-    Status,
-    harmony_search,
-    hs,
-    ihs,
-    nhs,
-)
+from hstraj.optimize.base import History, Status
+from hstraj.optimize.harmony import HarmonyOptions, harmony_search, hs, ihs, nhs
 
 VARIANTS = ("hs", "ihs", "nhs")
 

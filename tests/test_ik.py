@@ -11,8 +11,8 @@ import pinocchio as pin
 import pytest
 
 from hstraj.errors import IKError, RobotError
-from hstraj.ik import pose_from_xyz_rpy, solve_ik
-from hstraj.robot import Robot, load_robot
+from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
+from hstraj.kinematics.robot import Robot, load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 QH165 = ROOT / "robots" / "qh165.urdf"

@@ -1,4 +1,4 @@
-"""Tests of hstraj.io: atomic writes leave either the complete new file or nothing."""
+"""Tests of hstraj.io.atomic: atomic writes leave either the complete new file or nothing."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import stat
 import pytest
 
 from hstraj.errors import OutputError
-from hstraj.io import atomic_path, atomic_write_bytes, atomic_write_text
+from hstraj.io.atomic import atomic_path, atomic_write_bytes, atomic_write_text
 
 
 def test_text_and_bytes_written_completely(tmp_path):

@@ -8,9 +8,9 @@ from scipy.interpolate import make_interp_spline
 
 import hstraj
 from hstraj.errors import PlanningError
-from hstraj.limits import Boundary, Limits
+from hstraj.kinematics.robot import load_robot
 from hstraj.planner import METHODS, plan, plan_joints
-from hstraj.robot import load_robot
+from hstraj.timing.limits import Boundary, Limits
 
 
 @pytest.fixture(scope="module")

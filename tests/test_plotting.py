@@ -1,4 +1,4 @@
-"""Tests of hstraj.plotting: files, layout, limit lines, via markers, literal names."""
+"""Tests of hstraj.viz.plotting: files, layout, limit lines, via markers, literal names."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from hstraj.errors import OutputError
-from hstraj.limits import Limits
-from hstraj.plotting import plot_comparison, plot_profiles
+from hstraj.timing.limits import Limits
 from hstraj.trajectory import Trajectory
+from hstraj.viz.plotting import plot_comparison, plot_profiles
 
 from .test_trajectory import NAMES, make_spline
 

@@ -1,4 +1,4 @@
-"""Tests of the timing problem (hstraj.problem): Eq. (14), the two limit modes, constraints."""
+"""Tests of the timing problem (hstraj.timing.problem): Eq. (14), limit modes, constraints."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pytest
 from scipy.interpolate import make_interp_spline
 
 from hstraj.errors import PlanningError
-from hstraj.limits import Boundary, Limits
-from hstraj.problem import TimingProblem, eq14_lower_bounds
+from hstraj.timing.limits import Boundary, Limits
+from hstraj.timing.problem import TimingProblem, eq14_lower_bounds
 
 
 def _path(rng: np.random.Generator, n_via: int = 6, n: int = 3) -> np.ndarray:

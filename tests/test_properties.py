@@ -45,8 +45,8 @@ from numpy.typing import NDArray
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.optimize import minimize_scalar
 
-from hstraj.limits import Limits
 from hstraj.planner import METHODS, PlanResult, plan_joints
+from hstraj.timing.limits import Limits
 
 SPLINES = {"cubic": 3, "quintic": 5}
 RATIO_TOL = 1e-9  # the issue's bound: peak / limit <= 1 + 1e-9
@@ -648,7 +648,7 @@ def test_the_reference_is_not_the_code_under_test() -> None:
     check_plan(result, problem, 5, 200)
     from dataclasses import replace
 
-    from hstraj.spline import interpolate
+    from hstraj.spline.bspline import interpolate
     from hstraj.trajectory import Trajectory
 
     fast = result.intervals * 0.98
@@ -740,7 +740,7 @@ def test_export_accuracy_for_disparate_intervals() -> None:
     swings to 250 rad and its B-spline evaluation is 5e-5 rad off mid-segment (2e-7
     relative), while its via points and its peaks (Hermite form) are right.
     """
-    from hstraj.spline import interpolate
+    from hstraj.spline.bspline import interpolate
 
     q = np.zeros((10, 5))
     q[4, 4], q[6, 3], q[8, 2] = 1.5, 2.42994579, 2.54008214

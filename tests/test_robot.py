@@ -11,9 +11,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hstraj.dh import dh_forward
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
-from hstraj.robot import Robot, load_robot, resolve_resource, validate_urdf
+from hstraj.kinematics.dh import dh_forward
+from hstraj.kinematics.robot import Robot, load_robot
+from hstraj.kinematics.urdf import resolve_resource, validate_urdf
 
 ROOT = Path(__file__).resolve().parents[1]
 QH165 = ROOT / "robots" / "qh165.urdf"

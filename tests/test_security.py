@@ -31,11 +31,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import hstraj
-from hstraj.case import case_from_dict, load_case, tomllib
 from hstraj.errors import CaseError, HstrajError, RobotError
-from hstraj.limits import Limits
+from hstraj.io.case import case_from_dict, load_case, tomllib
+from hstraj.kinematics.urdf import resolve_resource, validate_urdf
 from hstraj.planner import plan_joints
-from hstraj.robot import resolve_resource, validate_urdf
+from hstraj.timing.limits import Limits
 
 from .conftest import ROOT
 
@@ -317,7 +317,7 @@ def _plan_for(robot: Any, case_name: str = "c") -> Any:
 
 def test_html_export_refuses_a_mesh_swapped_for_a_link_after_loading(robot_dir: Path) -> None:
     """The URDF was checked at load time; the export checks again what it would embed."""
-    from hstraj.animation import export_result_html
+    from hstraj.viz.animation import export_result_html
 
     urdf = robot_dir / "robot.urdf"
     urdf.write_text(_robot_urdf("meshes/tet.stl"))
@@ -357,7 +357,7 @@ def evil_robot(robot_dir: Path) -> Any:
 
 
 def test_names_are_escaped_in_the_html(evil_robot: Any, tmp_path: Path) -> None:
-    from hstraj.animation import export_result_html
+    from hstraj.viz.animation import export_result_html
 
     result = _plan_for(evil_robot, EVIL_CASE)
     page = export_result_html(result, tmp_path / "animation.html").read_text(encoding="utf-8")
@@ -378,7 +378,7 @@ def test_names_are_literal_text_in_plots(evil_robot: Any, tmp_path: Path) -> Non
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hstraj.plotting import plot_comparison, plot_profiles
+    from hstraj.viz.plotting import plot_comparison, plot_profiles
 
     result = _plan_for(evil_robot, EVIL_CASE)
     with matplotlib.rc_context({"svg.fonttype": "none"}):  # text stays text in the SVG

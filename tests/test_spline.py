@@ -18,17 +18,10 @@ from scipy.interpolate import BSpline, PPoly, make_interp_spline
 from scipy.optimize import minimize_scalar
 
 from hstraj.errors import SplineError
-from hstraj.limits import Boundary, Limits
-from hstraj.spline import (
-    JointSpline,
-    PeakBatch,
-    PeakEvaluator,
-    Peaks,
-    interpolate,
-    peak_ratios,
-    position_excess,
-    time_scale,
-)
+from hstraj.spline.bspline import JointSpline, interpolate
+from hstraj.spline.evaluator import PeakEvaluator
+from hstraj.spline.peaks import PeakBatch, Peaks, peak_ratios, position_excess, time_scale
+from hstraj.timing.limits import Boundary, Limits
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -1,4 +1,4 @@
-"""Tests of the SLSQP wrapper (hstraj.sqp): optima against analytic answers, counting,
+"""Tests of the SLSQP wrapper (hstraj.optimize.sqp): optima against analytic answers, counting,
 budgets and stopping, and that no scipy exception leaks."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from hstraj.errors import PlanningError
-from hstraj.harmony import History, Status
-from hstraj.sqp import SQPOptions, sqp
+from hstraj.optimize.base import History, Status
+from hstraj.optimize.sqp import SQPOptions, sqp
 
 # minimise sum(x) subject to sum(a_i / x_i^2) <= 1: x_i = sqrt(S) a_i^(1/3), f* = S^(3/2)
 A = np.array([1.0, 2.0, 0.5, 3.0, 1.5])

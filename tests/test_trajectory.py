@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import BSpline, PPoly
 
-from hstraj.case import load_case
 from hstraj.errors import OutputError, SplineError
-from hstraj.limits import Boundary
-from hstraj.spline import interpolate
+from hstraj.io.case import load_case
+from hstraj.spline.bspline import interpolate
+from hstraj.timing.limits import Boundary
 from hstraj.trajectory import Samples, Trajectory, read_csv, read_json, sample_times
 
 from .conftest import BUNDLED_CASE

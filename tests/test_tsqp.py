@@ -1,4 +1,4 @@
-"""Tests of hstraj's time-scaled SQP (hstraj.tsqp)."""
+"""Tests of hstraj's time-scaled SQP (hstraj.optimize.tsqp)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from hstraj.case import bundled_case_path, load_case
 from hstraj.errors import PlanningError
-from hstraj.harmony import Status
-from hstraj.limits import Boundary, Limits
-from hstraj.problem import TimingProblem
-from hstraj.tsqp import saturate, time_scaled_sqp
+from hstraj.io.case import bundled_case_path, load_case
+from hstraj.optimize.base import Status
+from hstraj.optimize.tsqp import saturate, time_scaled_sqp
+from hstraj.timing.limits import Boundary, Limits
+from hstraj.timing.problem import TimingProblem
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +111,7 @@ def test_cache_overflow_between_a_batch_and_its_use(
     """Regression: the constraint cache was cleared right after a Jacobian batch was inserted
     and before it was read back (KeyError on paths of 20+ via points). A tiny cache makes
     every batch overflow it; the run must still end on a feasible timing."""
-    import hstraj.tsqp as tsqp
+    import hstraj.optimize.tsqp as tsqp
 
     monkeypatch.setattr(tsqp._Tracker, "CACHE_SIZE", 3)
     problem = _ur5_like_walk(rng, 12, degree)

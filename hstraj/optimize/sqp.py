@@ -1,4 +1,4 @@
-"""Sequential quadratic programming: SLSQP with the result shape of `hstraj.harmony`.
+"""Sequential quadratic programming: SLSQP with the result shape of `hstraj.optimize.harmony`.
 
 `scipy.optimize.minimize(method="SLSQP")` behind the same result, history and budget rules as
 the harmony search.
@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult, minimize
 
 from hstraj.errors import PlanningError
-from hstraj.harmony import HistoryRecorder, Status, parse_bounds
+from hstraj.optimize.base import HistoryRecorder, Status, parse_bounds
 
 FloatArray = NDArray[np.float64]
 
@@ -225,9 +225,10 @@ def sqp(
 
     Returns:
         `OptimizeResult` with x (k,), fun, success (a finite, feasible point was found),
-        status (`hstraj.harmony.Status`), message, nfev, nfun, ncon, njev, nit, maxcv (largest
-        constraint violation of x), history (`hstraj.harmony.History`), wall_time [s]. x is the
-        best feasible point evaluated; if none was, the last SLSQP iterate with success False.
+        status (`hstraj.optimize.base.Status`), message, nfev, nfun, ncon, njev, nit, maxcv
+        (largest constraint violation of x), history (`hstraj.optimize.base.History`),
+        wall_time [s]. x is the best feasible point evaluated; if none was, the last SLSQP
+        iterate with success False.
         Scipy errors become ``status=FAILED``; errors raised by the caller's functions pass
         through unchanged.
 

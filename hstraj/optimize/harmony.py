@@ -19,16 +19,14 @@ the result is a `scipy.optimize.OptimizeResult`; a callback stops a run by raisi
 Evaluation counting: ``nfun`` counts calls of ``func`` (each row of a ``batch_func`` call
 counts as one), ``ncon`` counts calls of ``feasible``; ``nfev = nfun + ncon`` is the number of
 model evaluations, the quantity ``max_evals`` bounds and `History.evaluations` records (for the
-timing problem both calls cost one spline evaluation; `hstraj.sqp` counts the same way).
+timing problem both calls cost one spline evaluation; `hstraj.optimize.sqp` counts the same way).
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from enum import IntEnum
 from typing import Any, Literal
 
 import numpy as np
@@ -36,6 +34,15 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult
 
 from hstraj.errors import PlanningError
+from hstraj.optimize.base import (
+    HistoryRecorder,
+    Status,
+    _check_int,
+    _check_positive,
+    _check_rate,
+    _check_real,
+    parse_bounds,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -46,94 +53,6 @@ VARIANTS = ("hs", "ihs", "nhs")
 # seed gives the same stream whatever the budget).
 _BLOCK = 256
 
-
-class Status(IntEnum):
-    """Why a run stopped (``OptimizeResult.status``); shared with `hstraj.sqp`."""
-
-    CONVERGED = 0  # HS: best and worst harmonies met (Step 6); SQP: SLSQP converged
-    STOP_BELOW = 1  # the best objective dropped below ``stop_below``
-    MAX_EVALS = 2  # the evaluation budget is used up
-    MAX_ITER = 3  # the iteration budget is used up
-    CALLBACK = 4  # the callback raised StopIteration
-    FAILED = 5  # the method gave up (SQP only: scipy failure, non-finite values)
-
-
-@dataclass(frozen=True)
-class History:
-    """Convergence history, one entry per improvement of the best value (and one at the end).
-
-    Attributes:
-        evaluations: model evaluations used when the entry was recorded (k,).
-        best: best objective value found so far (k,) (+inf until a finite one is found).
-        wall_time: seconds since the start of the run (k,) [s].
-    """
-
-    evaluations: IntArray
-    best: FloatArray
-    wall_time: FloatArray
-
-    def __post_init__(self) -> None:
-        arrays = {}
-        for name, dtype in (("evaluations", np.int64), ("best", float), ("wall_time", float)):
-            arr = np.array(getattr(self, name), dtype=dtype).reshape(-1)
-            arr.setflags(write=False)
-            arrays[name] = arr
-            object.__setattr__(self, name, arr)
-        if len({a.shape for a in arrays.values()}) != 1:
-            raise PlanningError(
-                "History arrays must have one length; got "
-                + ", ".join(f"{k} {v.shape}" for k, v in arrays.items())
-            )
-
-    def __len__(self) -> int:
-        return int(self.best.shape[0])
-
-
-class HistoryRecorder:
-    """Collects `History` entries during a run (used by the harmony search and `hstraj.sqp`)."""
-
-    def __init__(self) -> None:
-        self.start = time.perf_counter()
-        self._evals: list[int] = []
-        self._best: list[float] = []
-        self._time: list[float] = []
-
-    def record(self, evaluations: int, best: float) -> None:
-        """Append one entry stamped with the time since the recorder was made."""
-        self._evals.append(int(evaluations))
-        self._best.append(float(best))
-        self._time.append(time.perf_counter() - self.start)
-
-    def elapsed(self) -> float:
-        """Seconds since the recorder was made [s]."""
-        return time.perf_counter() - self.start
-
-    def history(self) -> History:
-        """The entries recorded so far."""
-        return History(np.array(self._evals), np.array(self._best), np.array(self._time))
-
-
-def _check_int(value: object, name: str, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise PlanningError(f"{name} must be an integer >= {minimum}, got {value!r}")
-
-
-def _check_real(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise PlanningError(f"{name} must be a real number, got {value!r}")
-    return float(value)
-
-
-def _check_rate(value: object, name: str) -> None:
-    v = _check_real(value, name)
-    if not 0.0 <= v <= 1.0:
-        raise PlanningError(f"{name} must lie in [0, 1], got {value!r}")
-
-
-def _check_positive(value: object, name: str) -> None:
-    v = _check_real(value, name)
-    if not (math.isfinite(v) and v > 0.0):
-        raise PlanningError(f"{name} must be a finite number > 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -254,47 +173,6 @@ class HarmonyOptions:
             raise PlanningError(f"ls_improve must be True or False, got {self.ls_improve!r}")
         _check_int(self.ls_batch, "ls_batch", 1)
 
-
-def parse_bounds(bounds: Any, *, finite: bool = True) -> tuple[FloatArray, FloatArray]:
-    """Lower and upper bounds from a (k, 2) array, k (low, high) pairs or a scipy `Bounds`.
-
-    Args:
-        bounds: the box.
-        finite: require finite bounds (harmony search samples the box).
-
-    Returns:
-        lower, upper (k,) arrays.
-
-    Raises:
-        PlanningError: bad shape, NaN, lower > upper, or infinite when finite is True.
-    """
-    if hasattr(bounds, "lb") and hasattr(bounds, "ub"):
-        lo, hi = np.broadcast_arrays(
-            np.asarray(bounds.lb, dtype=float), np.asarray(bounds.ub, dtype=float)
-        )
-        arr = np.column_stack([lo.reshape(-1), hi.reshape(-1)])
-    else:
-        try:
-            arr = np.array(bounds, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise PlanningError(f"bounds must be k (lower, upper) pairs: {exc}") from None
-    if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 1:
-        raise PlanningError(
-            f"bounds must have shape (k, 2) with k >= 1 (one (lower, upper) pair per "
-            f"variable), got {arr.shape}"
-        )
-    lo, hi = arr[:, 0].copy(), arr[:, 1].copy()
-    if np.isnan(arr).any():
-        raise PlanningError("bounds hold NaN")
-    if finite and not np.isfinite(arr).all():
-        bad = [int(i) for i in np.flatnonzero(~np.isfinite(arr).all(axis=1))]
-        raise PlanningError(
-            f"harmony search needs finite bounds; variables {bad} have infinite ones"
-        )
-    if np.any(lo > hi):
-        bad = [int(i) for i in np.flatnonzero(lo > hi)]
-        raise PlanningError(f"lower bound exceeds upper bound for variables {bad}")
-    return lo, hi
 
 
 def _as_float(value: Any, what: str) -> float:
@@ -791,12 +669,8 @@ def nhs(func: Callable[[FloatArray], float], bounds: Any, **kwargs: Any) -> Opti
 __all__ = [
     "VARIANTS",
     "HarmonyOptions",
-    "History",
-    "HistoryRecorder",
-    "Status",
     "harmony_search",
     "hs",
     "ihs",
     "nhs",
-    "parse_bounds",
 ]

@@ -7,7 +7,7 @@ for one candidate or a batch. Two ways to handle the limits:
 - ``"penalty"`` (the paper's): the variables are the intervals dt themselves; a candidate
   that breaks a limit is penalised so that it ranks below every feasible one.
 - ``"scaled"``: the variables give only the *shape* of the timing; every candidate is
-  stretched by the time-scaling factor s* (see `hstraj.spline.time_scale`) so that it is
+  stretched by the time-scaling factor s* (see `hstraj.spline.peaks.time_scale`) so that it is
   feasible with its tightest limit touching, and the objective is the scaled total time.
   Valid for rest-to-rest boundaries only (stretching time would change a non-zero boundary
   velocity or acceleration), where it is exact.
@@ -21,8 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import PlanningError, SplineError
-from hstraj.limits import Boundary, Limits
-from hstraj.spline import PeakEvaluator
+from hstraj.spline.evaluator import PeakEvaluator
+from hstraj.timing.limits import Boundary, Limits
 
 FloatArray = NDArray[np.float64]
 

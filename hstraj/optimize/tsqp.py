@@ -1,6 +1,6 @@
 """Time-scaled SQP: hstraj's fast local method for the timing problem (beside the paper's).
 
-The paper's SQP baseline (`hstraj.sqp` on ``min sum(dt) s.t. peaks <= limits``) starts from
+The paper's SQP baseline (`hstraj.optimize.sqp` on ``min sum(dt) s.t. peaks <= limits``) starts from
 a guess ({2.0, ...}), differentiates the constraints one interval at a time and works with
 the peaks of the whole trajectory, whose maximiser jumps from one segment to another. Three
 changes make the same idea an order of magnitude cheaper:
@@ -13,8 +13,8 @@ changes make the same idea an order of magnitude cheaper:
    homogeneous of degree -1 under time scaling, so the constraints are nearly linear in
    1/dt, and a segment's own peak moves smoothly with the intervals.
 3. **Batched derivatives.** The forward-difference Jacobian of all constraints is one batch
-   of ``m + 1`` candidates through `hstraj.spline.PeakEvaluator.peaks_batch`, not ``m + 1``
-   separate evaluations.
+   of ``m + 1`` candidates through `hstraj.spline.evaluator.PeakEvaluator.peaks_batch`, not
+   ``m + 1`` separate evaluations.
 
 The answer is time-scaled once more at the end, so it is feasible by construction (rest to
 rest). Being local, it finds the optimum of the basin its start lies in; `plan` can follow a
@@ -31,8 +31,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult, minimize
 
 from hstraj.errors import PlanningError
-from hstraj.harmony import History, Status
-from hstraj.problem import SCALE_MARGIN, TimingProblem
+from hstraj.optimize.base import History, Status
+from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
 
 FloatArray = NDArray[np.float64]
 

@@ -18,7 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hstraj.errors import CaseError
-from hstraj.limits import Boundary
+from hstraj.kinematics.urdf import ERD_PREFIX
+from hstraj.timing.limits import Boundary
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -27,8 +28,7 @@ else:  # pragma: no cover
 
 FloatArray = NDArray[np.float64]
 
-ERD_PREFIX = "example-robot-data:"
-DATA_DIR = Path(__file__).resolve().parent / "data"
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 
 _TOP_KEYS = {"name", "angle_unit", "robot", "limits", "boundary", "ik", "via_points", "reference"}
 _ROBOT_KEYS = {"urdf", "base_frame", "tip_frame", "joint_names", "dh", "joint_limits"}

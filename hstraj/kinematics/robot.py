@@ -1,11 +1,9 @@
 """The robot to plan: a Pinocchio model with its planned joints, base frame and tip frame.
 
 `load_robot` reads a URDF file, or a robot of example-robot-data by name, into a `Robot`.
-Before Pinocchio sees a URDF, `validate_urdf` parses it with defusedxml (no DTD, no
-entities: a billion-laughs file or an external entity is refused at once) and checks that
-every mesh and texture it names resolves inside the robot's own folder or its package
-folders; Pinocchio then builds the model from those very bytes, so the file cannot change
-in between. Only this module and `hstraj.ik` import Pinocchio.
+Before Pinocchio sees a URDF, `hstraj.kinematics.urdf` checks it (defusedxml, meshes inside
+the robot's folders); Pinocchio then builds the model from those very bytes, so the file
+cannot change in between. Only the modules of `hstraj.kinematics` import Pinocchio.
 """
 
 from __future__ import annotations
@@ -18,168 +16,17 @@ from collections.abc import Iterator, Sequence
 from functools import cached_property
 from pathlib import Path
 from typing import Any
-from xml.etree.ElementTree import ParseError
 
-import defusedxml.ElementTree as DefusedET
 import numpy as np
 import pinocchio as pin
-from defusedxml import DefusedXmlException
 from numpy.typing import ArrayLike, NDArray
 
-from hstraj.case import ERD_PREFIX
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
+from hstraj.kinematics.urdf import ERD_PREFIX, _checked_urdf, _erd_urdf
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Robot", "load_robot", "resolve_resource", "validate_urdf"]
-
-_PACKAGE = "package://"
-
-
-def _inside(path: Path, roots: Sequence[Path]) -> bool:
-    return any(path == root or path.is_relative_to(root) for root in roots)
-
-
-def resolve_resource(filename: str, roots: Sequence[str | os.PathLike[str]]) -> Path:
-    """Resolve a mesh or texture file name of a URDF the way Pinocchio does, but safely.
-
-    Pinocchio joins a ``package://`` or relative name with each folder of ``roots`` in
-    order and takes the first file that exists; an absolute name is taken as it is. This
-    function finds the same file and refuses it unless it lies inside one of ``roots``
-    (symbolic links followed), so ``../../etc/passwd`` or ``/etc/passwd`` cannot be read.
-
-    Args:
-        filename: the ``filename`` attribute of a ``<mesh>`` or ``<texture>``.
-        roots: allowed folders, in search order: the URDF's folder first, then the package
-            folders (each one holds package folders: ``package://pkg/x`` is ``root/pkg/x``).
-
-    Returns:
-        The resolved absolute path of the file.
-
-    Raises:
-        RobotError: ``file://`` or another URI scheme, a path outside ``roots``, or no such file.
-    """
-    name = filename.strip()
-    allowed = [Path(r).resolve() for r in roots]
-    if name.lower().startswith("file://"):
-        raise RobotError(
-            f"mesh '{filename}': file:// URIs are refused; give a path relative to the URDF's "
-            "folder or a package:// URI"
-        )
-    if "://" in name and not name.startswith(_PACKAGE):
-        raise RobotError(
-            f"mesh '{filename}': only package:// URIs and plain paths are supported, not "
-            f"'{name.split('://', 1)[0]}://'"
-        )
-    rest = name[len(_PACKAGE):] if name.startswith(_PACKAGE) else name
-    if not rest:
-        raise RobotError(f"a mesh or texture has an empty file name ('{filename}'); fix the URDF")
-    if Path(rest).is_absolute():
-        if name.startswith(_PACKAGE):
-            raise RobotError(f"mesh '{filename}': a package:// URI needs a relative path after it")
-        candidates = [Path(rest)]
-    else:
-        candidates = [root / rest for root in allowed]
-    for candidate in candidates:
-        if candidate.exists():  # Pinocchio takes the first existing candidate
-            resolved = candidate.resolve()
-            if not _inside(resolved, allowed):
-                raise RobotError(
-                    f"mesh '{filename}' resolves to '{resolved}', outside the robot's folders "
-                    f"({', '.join(map(str, allowed))}); refused. Keep meshes inside the robot's "
-                    "folder, or pass their folder in search_dirs"
-                )
-            if not resolved.is_file():
-                raise RobotError(f"mesh '{filename}' resolves to '{resolved}', which is not a file")
-            return resolved
-    outside = [c for c in candidates if not _inside(Path(os.path.normpath(c)), allowed)]
-    if outside:
-        raise RobotError(
-            f"mesh '{filename}' points outside the robot's folders "
-            f"({', '.join(map(str, allowed))}); refused"
-        )
-    raise RobotError(
-        f"mesh '{filename}' not found in {', '.join(map(str, allowed))}; add its package folder "
-        "to search_dirs or fix the file name"
-    )
-
-
-def _parse_urdf(text: bytes, where: str) -> Any:
-    """Parse URDF bytes with defusedxml; RobotError on a DTD, entities or malformed XML."""
-    try:
-        root = DefusedET.fromstring(
-            text, forbid_dtd=True, forbid_entities=True, forbid_external=True
-        )
-    except DefusedXmlException as exc:
-        raise RobotError(
-            f"{where}: refused, the XML declares a DTD or entities ({type(exc).__name__}); "
-            "a URDF needs neither. Remove the <!DOCTYPE ...> block"
-        ) from None
-    except ParseError as exc:
-        raise RobotError(f"{where}: malformed XML ({exc}); fix the file") from None
-    if root.tag != "robot":
-        raise RobotError(f"{where}: the root element is <{root.tag}>, a URDF's is <robot>")
-    return root
-
-
-def _check_resources(root: Any, roots: Sequence[Path]) -> tuple[Path, ...]:
-    files = []
-    for element in root.iter():
-        if element.tag in ("mesh", "texture") and "filename" in element.attrib:
-            files.append(resolve_resource(element.attrib["filename"], roots))
-    return tuple(files)
-
-
-def validate_urdf(
-    path: str | os.PathLike[str], package_dirs: Sequence[str | os.PathLike[str]] = ()
-) -> tuple[Path, ...]:
-    """Check that a URDF file is safe to give to Pinocchio (or to any mesh loader).
-
-    The file is parsed with defusedxml with DTDs and entities forbidden, its root must be
-    ``<robot>``, and every ``<mesh>``/``<texture>`` file name must resolve (see
-    `resolve_resource`) inside the URDF's folder or one of ``package_dirs``.
-
-    Args:
-        path: the URDF file.
-        package_dirs: further allowed folders, searched after the URDF's own folder.
-
-    Returns:
-        The resolved mesh and texture files, in document order.
-
-    Raises:
-        RobotError: no such file, malformed or unsafe XML, or a refused mesh path.
-    """
-    return _checked_urdf(Path(path), package_dirs)[2]
-
-
-def _checked_urdf(
-    file: Path, package_dirs: Sequence[str | os.PathLike[str]]
-) -> tuple[bytes, Any, tuple[Path, ...], list[Path]]:
-    """Read and check a URDF once: its bytes, XML root, resource files and search folders."""
-    raw = _read_urdf(file)
-    root = _parse_urdf(raw, str(file))
-    roots = _search_roots(file, package_dirs)
-    return raw, root, _check_resources(root, roots), roots
-
-
-def _read_urdf(file: Path) -> bytes:
-    try:
-        return file.read_bytes()
-    except FileNotFoundError:
-        raise RobotError(f"URDF file '{file}' not found; check the path") from None
-    except IsADirectoryError:
-        raise RobotError(f"'{file}' is a folder, not a URDF file") from None
-    except OSError as exc:
-        raise RobotError(f"URDF file '{file}' cannot be read: {exc.strerror}") from None
-
-
-def _search_roots(file: Path, package_dirs: Sequence[str | os.PathLike[str]]) -> list[Path]:
-    roots = [file.resolve().parent]
-    for d in package_dirs:
-        r = Path(d).resolve()
-        if r not in roots:
-            roots.append(r)
-    return roots
+__all__ = ["Robot", "load_robot"]
 
 
 @contextlib.contextmanager
@@ -207,34 +54,6 @@ def _captured_stderr() -> Iterator[list[str]]:
 def _one_line(failure: str, log: Sequence[str]) -> str:
     """Pinocchio's message and what urdfdom printed, on one line."""
     return " ".join(" ".join([failure, *log]).split())
-
-
-def _erd_urdf(name: str) -> tuple[Path, list[Path]]:
-    """URDF path and package folders of an example-robot-data robot, without loading it."""
-    from example_robot_data.robots_loader import ROBOTS
-    from example_robot_data.utils import getModelPath
-
-    loader = ROBOTS.get(name)
-    if loader is None:
-        raise RobotError(
-            f"example-robot-data has no robot '{name}'; it has: {', '.join(sorted(ROBOTS))}"
-        )
-    if not loader.urdf_filename:
-        raise RobotError(
-            f"example-robot-data robot '{name}' is described in SDF, not URDF; hstraj loads "
-            "URDF only, choose another robot"
-        )
-    sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-    try:
-        model_dir = Path(getModelPath(sub))
-    except OSError:
-        raise RobotError(
-            f"example-robot-data robot '{name}': file {sub} is not installed; reinstall "
-            "example-robot-data"
-        ) from None
-    # Its URDFs name meshes package://example-robot-data/robots/...: the package folder
-    # is two levels above the robots folder.
-    return model_dir / sub, [(model_dir / ".." / "..").resolve()]
 
 
 def _joint_kind(joint: Any) -> str | None:

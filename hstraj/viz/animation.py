@@ -38,10 +38,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import JointNotFound, OutputError, RobotError
-from hstraj.io import atomic_write_text
+from hstraj.io.atomic import atomic_write_text
 
 if TYPE_CHECKING:
-    from hstraj.robot import Robot
+    from hstraj.kinematics.robot import Robot
     from hstraj.trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -121,8 +121,8 @@ def _visualizer(robot: Robot, viewer: Any) -> Any:
 def _check_meshes(robot: Robot) -> None:
     """Refuse mesh or texture files outside the robot's folders before meshcat reads them.
 
-    The robot loader already checked the URDF's mesh names (``hstraj.robot``); this checks
-    what Pinocchio resolved, and the texture images a Collada file names (meshcat embeds
+    The robot loader already checked the URDF's mesh names (``hstraj.kinematics.urdf``); this
+    checks what Pinocchio resolved, and the texture images a Collada file names (meshcat embeds
     them), which the URDF check cannot see.
     """
     roots = [Path(d).resolve() for d in (getattr(robot, "package_dirs", ()) or ())]

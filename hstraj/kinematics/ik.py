@@ -38,7 +38,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import IKError, RobotError
-from hstraj.robot import Robot
+from hstraj.kinematics.robot import Robot
 
 FloatArray = NDArray[np.float64]
 

@@ -22,13 +22,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hstraj.errors import OutputError
-from hstraj.io import atomic_path
+from hstraj.io.atomic import atomic_path
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from hstraj.limits import Limits
+    from hstraj.timing.limits import Limits
     from hstraj.trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]

@@ -1,0 +1,97 @@
+"""The files of a plan: result.json, trajectory.csv/.json, profiles.png/.svg, animation.html.
+
+`write_outputs` writes them all or none (staged in a hidden folder, then moved); the CLI
+calls it after `prepare_out` has checked the folder before any work is done.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from hstraj.errors import OutputError
+from hstraj.io.atomic import atomic_write_text
+
+DEFAULT_RATE = 250.0
+
+
+def safe_dirname(name: str) -> str:
+    """A folder name made of the case name's letters, digits, ``-``, ``_`` and ``.``."""
+    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip("._")
+    return keep or "case"
+
+
+def prepare_out(out: Path) -> None:
+    """Create the output folder and check it is writable before any work is done."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"output path {out} exists and is not a folder; choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(
+            f"cannot create output folder {out}: {exc.strerror}; choose another with --out"
+        ) from None
+    if not out.is_dir():
+        raise OutputError(f"output path {out} exists and is not a folder; choose another --out")
+    probe = out / ".hstraj-write-test"
+    atomic_write_text(probe, "")
+    probe.unlink()
+
+
+def write_outputs(
+    result: Any, out: Path, *, rate: float = DEFAULT_RATE, html: bool = True, plots: bool = True
+) -> list[Path]:
+    """Write result.json, trajectory.csv/.json, profiles.png/.svg and animation.html.
+
+    All or nothing: the files are written (each atomically) into a hidden staging folder
+    inside ``out`` and moved into ``out`` only once every one of them is complete, so a
+    failure at any stage (a plot, the HTML export, an interrupt) leaves no file of this run
+    behind.
+
+    Returns:
+        The paths written.
+
+    Raises:
+        OutputError: a file cannot be written (nothing of this run is left in ``out``).
+    """
+    names = ["result.json", "trajectory.csv", "trajectory.json"]
+    if plots:
+        names += ["profiles.png", "profiles.svg"]
+    if html and result.robot is not None:
+        names.append("animation.html")
+    for name in names:  # checked first: the final moves must not fail half-way
+        if (out / name).is_dir():
+            raise OutputError(
+                f"cannot write '{out / name}': the path is an existing folder; remove it or "
+                "choose another --out"
+            )
+    try:
+        stage = Path(tempfile.mkdtemp(prefix=".hstraj-stage-", dir=out))
+    except OSError as exc:
+        raise OutputError(
+            f"cannot write into output folder {out}: {exc.strerror}; choose another with --out"
+        ) from None
+    try:
+        atomic_write_text(stage / "result.json", json.dumps(result.to_dict(), indent=2) + "\n")
+        result.trajectory.to_csv(stage / "trajectory.csv", rate)
+        result.trajectory.to_json(stage / "trajectory.json", rate)
+        if plots:
+            from hstraj.viz.plotting import plot_profiles
+
+            plot_profiles(result, path=stage / "profiles.png")
+        if html and result.robot is not None:
+            from hstraj.viz.animation import export_result_html
+
+            export_result_html(result, stage / "animation.html")
+        for name in names:
+            try:
+                os.replace(stage / name, out / name)
+            except OSError as exc:
+                raise OutputError(f"cannot write '{out / name}': {exc.strerror}") from None
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return [out / name for name in names]

@@ -1,0 +1,8 @@
+"""Joint splines through via points: Hermite solve, peak kernels, evaluator, B-spline form.
+
+Modules: :mod:`~hstraj.spline.hermite` (the Hermite-form solve and input checks),
+:mod:`~hstraj.spline.kernels` (exact peaks of piecewise polynomials),
+:mod:`~hstraj.spline.peaks` (`Peaks`, `PeakBatch`, peak ratios, time scaling),
+:mod:`~hstraj.spline.evaluator` (`PeakEvaluator`, the optimizers' inner loop),
+:mod:`~hstraj.spline.bspline` (the paper's B-spline form: `JointSpline`, `interpolate`).
+"""

@@ -1,0 +1,153 @@
+"""`PeakEvaluator`: exact peaks of the spline through fixed via points, for many timings.
+
+The optimizers' inner loop: the Hermite solve (:mod:`hstraj.spline.hermite`) and the peak
+kernels (:mod:`hstraj.spline.kernels`), batched over candidates and chunked so that the
+temporaries stay cache-sized.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hstraj.errors import SplineError
+from hstraj.spline.hermite import (
+    _boundary_arrays,
+    _check_degree,
+    _check_dt,
+    _check_q_via,
+    _Hermite,
+)
+from hstraj.spline.kernels import _finite_or_raise, _peaks_from_coefficients
+from hstraj.spline.peaks import PEAK_KEYS, PeakBatch, Peaks
+from hstraj.timing.limits import Boundary
+
+FloatArray = NDArray[np.float64]
+
+# Segments (joints x intervals x candidates) per chunk of a batch: keeps temporaries small.
+_CHUNK_SEGMENTS = 4096
+
+
+class PeakEvaluator:
+    """Exact peaks of the spline through fixed via points, for many interval vectors.
+
+    Args:
+        q_via: joint via points (n_via, n_joints) [rad], n_via >= 2.
+        degree: 3 (cubic) or 5 (quintic).
+        boundary: start/end velocity (and acceleration for quintic); None is rest to rest.
+
+    Raises:
+        SplineError: bad shapes, non-finite values, unsupported degree.
+    """
+
+    def __init__(
+        self, q_via: ArrayLike, degree: int = 5, boundary: Boundary | None = None
+    ) -> None:
+        self.degree = _check_degree(degree)
+        self.q_via = _check_q_via(q_via)
+        self.q_via.setflags(write=False)
+        v0, v1, a0, a1, rest = _boundary_arrays(boundary, self.q_via.shape[1], self.degree)
+        self.rest_to_rest = rest
+        self._hermite = _Hermite(self.q_via, self.degree, v0, v1, a0, a1)
+        self._via_min = np.min(self.q_via, axis=0)
+        self._via_max = np.max(self.q_via, axis=0)
+        # Candidates per chunk: temporaries stay cache-sized for long paths or big batches.
+        self._chunk = max(1, _CHUNK_SEGMENTS // (self._hermite.m * self._hermite.n))
+
+    @property
+    def n_intervals(self) -> int:
+        """Number of intervals m = n_via - 1."""
+        return self._hermite.m
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints."""
+        return self._hermite.n
+
+    def _evaluate(
+        self, dt: FloatArray, batched: bool, per_segment: bool = False
+    ) -> FloatArray | tuple[FloatArray, ...]:
+        # Divisions by zero and overflow are expected (roots that do not exist go to NaN or
+        # inf and are clipped away; overflowing peaks are caught below).
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return self._evaluate_quietly(dt, batched, per_segment)
+
+    def _ends(self, bsz: int) -> tuple[FloatArray, FloatArray]:
+        """Position minimum and maximum over the via points, (n * B,) (joint-major) [rad].
+
+        Not to be written to (the kernels copy them).
+        """
+        if bsz == 1:
+            return self._via_min, self._via_max
+        return np.repeat(self._via_min, bsz), np.repeat(self._via_max, bsz)
+
+    def _evaluate_quietly(
+        self, dt: FloatArray, batched: bool, per_segment: bool
+    ) -> FloatArray | tuple[FloatArray, ...]:
+        out: FloatArray | tuple[FloatArray, ...]
+        if dt.shape[0] <= self._chunk:
+            cp = self._hermite.coefficients(dt, batched)
+            out = _peaks_from_coefficients(cp, dt, per_segment, self._ends(dt.shape[0]))
+        else:
+            parts = []
+            for start in range(0, dt.shape[0], self._chunk):
+                part = dt[start : start + self._chunk]
+                try:
+                    cp = self._hermite.coefficients(part, batched)
+                except SplineError as exc:
+                    if batched:  # re-raise with row numbers of the whole batch
+                        self._hermite.coefficients(dt, batched)
+                    raise exc
+                parts.append(
+                    _peaks_from_coefficients(cp, part, per_segment, self._ends(part.shape[0]))
+                )
+            if per_segment:
+                out = tuple(np.concatenate(p, axis=1) for p in zip(*parts, strict=True))
+            else:
+                out = np.concatenate(parts, axis=2)
+        _finite_or_raise(out, batched)
+        return out
+
+    def peaks(self, dt: ArrayLike) -> Peaks:
+        """Exact peaks of the spline with intervals ``dt``.
+
+        Args:
+            dt: interval durations (n_via - 1,) [s], each finite and > 0.
+
+        Returns:
+            :class:`Peaks` with (n_joints,) arrays.
+
+        Raises:
+            SplineError: bad dt, or intervals so disparate that the system is ill-conditioned.
+        """
+        arr = _check_dt(dt, self._hermite.m, batched=False)
+        # One candidate is never chunked: the body of _evaluate, without its dispatch.
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            cp = self._hermite.coefficients(arr, False)
+            out = _peaks_from_coefficients(cp, arr, False, (self._via_min, self._via_max))
+        _finite_or_raise(out, False)
+        return Peaks._trusted(out[:, :, 0], self.rest_to_rest)
+
+    def peaks_batch(self, dt: ArrayLike, *, per_segment: bool = False) -> PeakBatch:
+        """Exact peaks of a batch of candidates.
+
+        Args:
+            dt: interval durations (B, n_via - 1) [s], each finite and > 0.
+            per_segment: give velocity, acceleration and jerk maxima per segment,
+                (B, n_via - 1, n_joints), instead of over the whole trajectory.
+
+        Returns:
+            :class:`PeakBatch`: dict with keys position_min, position_max, velocity,
+            acceleration, jerk, each (B, n_joints) [rad, rad/s, rad/s^2, rad/s^3] (the last
+            three (B, n_via - 1, n_joints) with ``per_segment``).
+
+        Raises:
+            SplineError: bad dt, or ill-conditioned rows (their indices are in the message).
+        """
+        arr = _check_dt(dt, self._hermite.m, batched=True)
+        out = self._evaluate(arr, batched=True, per_segment=per_segment)
+        order = (1, 2, 0) if per_segment else (1, 0)  # (n, B[, m]) -> (B[, m], n)
+        arrays = {key: np.ascontiguousarray(out[i].T) for i, key in enumerate(PEAK_KEYS[:2])}
+        for i, key in enumerate(PEAK_KEYS[2:], start=2):
+            arrays[key] = np.ascontiguousarray(out[i].transpose(order))
+        return PeakBatch(arrays, rest_to_rest=self.rest_to_rest)
