@@ -4,7 +4,7 @@
   the inverse kinematics solved once (through `hstraj.planner.case_joint_via_points` and
   `case_limits`, as `hstraj.plan` does).
 - `exact_check`: the final verdict on a timing, made on a spline built afresh by
-  `hstraj.spline.bspline.interpolate` (peaks / limits <= 1 + 1e-9, position range).
+  `hstraj.spline.piecewise.interpolate` (peaks / limits <= 1 + 1e-9, position range).
 - `RecordingProblem`: a `TimingProblem` that stamps (evaluations, wall time, CPU time) each
   time the best feasible total time improves; every optimizer of a comparison evaluates
   through one, so that time-to-target is measured the same way for all.
@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 import hstraj.planner
 from hstraj.errors import CaseError, HstrajError, SplineError
 from hstraj.io.case import Case, bundled_case_path, load_case
-from hstraj.spline.bspline import interpolate
+from hstraj.spline.piecewise import interpolate
 from hstraj.timing.limits import Limits
 from hstraj.timing.problem import RATIO_TOL, SCALE_MARGIN, TimingProblem
 

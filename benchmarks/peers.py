@@ -54,7 +54,7 @@ from scipy.optimize import minimize
 
 import hstraj.planner as planner
 from hstraj.optimize.harmony import HarmonyOptions
-from hstraj.spline.bspline import interpolate
+from hstraj.spline.piecewise import interpolate
 from hstraj.timing.limits import Limits
 
 FloatArray = NDArray[np.float64]

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
     from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
     from hstraj.kinematics.robot import Robot, load_robot
     from hstraj.planner import PlanResult, plan, plan_joints
-    from hstraj.spline.bspline import interpolate
+    from hstraj.spline.piecewise import interpolate
     from hstraj.trajectory import Trajectory
     from hstraj.viz.animation import export_html
     from hstraj.viz.plotting import plot_profiles
@@ -62,7 +62,7 @@ _LAZY = {
     "plot_profiles": "hstraj.viz.plotting",
     "Robot": "hstraj.kinematics.robot",
     "load_robot": "hstraj.kinematics.robot",
-    "interpolate": "hstraj.spline.bspline",
+    "interpolate": "hstraj.spline.piecewise",
     "Trajectory": "hstraj.trajectory",
 }
 

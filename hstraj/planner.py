@@ -17,8 +17,8 @@ from hstraj.optimize.base import History
 from hstraj.optimize.harmony import HarmonyOptions, harmony_search
 from hstraj.optimize.sqp import sqp
 from hstraj.optimize.tsqp import time_scaled_sqp
-from hstraj.spline.bspline import interpolate
-from hstraj.spline.peaks import Peaks, time_scale
+from hstraj.spline.peaks import time_scale
+from hstraj.spline.piecewise import interpolate
 from hstraj.timing.limits import Boundary, Limits
 from hstraj.timing.problem import LIMIT_MODES, RATIO_TOL, SCALE_MARGIN, TimingProblem
 from hstraj.trajectory import Trajectory
@@ -133,6 +133,7 @@ class PlanResult:
                 "best": [float(x) for x in self.history.best],
                 "wall_time": [float(x) for x in self.history.wall_time],
             },
+            "trajectory": self.trajectory.to_dict(),
             "units": {"angle": "rad", "time": "s"},
         }
 
@@ -483,26 +484,6 @@ def _with_budget(opts: HarmonyOptions, max_evals: int, stop_below: float | None)
     return replace(opts, max_evals=int(max_evals), max_iter=None, stop_below=stop_below)
 
 
-def _final_peaks(traj_spline: Any, problem: TimingProblem, dt: FloatArray) -> Peaks:
-    """Peaks of the final timing by both routes of `hstraj.spline`, the larger of each.
-
-    The B-spline form (what the trajectory evaluates) and the Hermite form (what the
-    optimizers saw) round differently; where the intervals are very disparate, the B-spline
-    form's derivatives lose digits to differences of nearly equal control points. Taking
-    the worse of the two keeps the verdict and the stretch on the safe side.
-    """
-    a = traj_spline.peaks()
-    b = problem.evaluator.peaks(dt)
-    return Peaks(
-        np.minimum(a.position_min, b.position_min),
-        np.maximum(a.position_max, b.position_max),
-        np.maximum(a.velocity, b.velocity),
-        np.maximum(a.acceleration, b.acceleration),
-        np.maximum(a.jerk, b.jerk),
-        rest_to_rest=a.rest_to_rest,
-    )
-
-
 def _finish(
     q_via: FloatArray,
     dt: FloatArray,
@@ -520,7 +501,8 @@ def _finish(
     case_name: str,
     robot: Robot | None,
 ) -> PlanResult:
-    # The final, exact check is made on a spline built afresh, not on the optimizer's numbers.
+    # The final, exact check is made on the spline built afresh, not on the optimizer's
+    # numbers: the same piecewise-polynomial form the trajectory evaluates and exports.
     stretched = ""
     try:
         traj_spline = interpolate(q_via, dt, degree, boundary)
@@ -537,7 +519,7 @@ def _finish(
             ) from None
         dt = fallback
         stretched = "; its last timing was ill-conditioned, replaced by the default timing"
-    peaks = _final_peaks(traj_spline, problem, dt)
+    peaks = traj_spline.peaks()
     if boundary is None:
         # Rest to rest: a timing that breaks a velocity, acceleration or jerk limit (SQP out
         # of budget, a penalty run that found nothing feasible) is stretched onto its limits
@@ -553,7 +535,7 @@ def _finish(
             total *= factor
             dt = dt * factor
             traj_spline = interpolate(q_via, dt, degree, boundary)
-            peaks = _final_peaks(traj_spline, problem, dt)
+            peaks = traj_spline.peaks()
         if total > 1.0:
             stretched += f"; the optimizer's timing broke a limit, stretched {total:.6g} times"
     ratios = {
@@ -580,7 +562,7 @@ def _finish(
         trajectory=Trajectory(traj_spline, names),
         intervals=dt,
         via_times=np.asarray(traj_spline.via_times, dtype=float),
-        total_time=float(dt.sum()),
+        total_time=traj_spline.duration,  # T of the trajectory, to the bit
         peak_ratio=ratios,
         position_range=pos,
         feasible=feasible,

@@ -1,7 +1,10 @@
 """The planned joint trajectory: evaluation, uniform sampling, CSV and JSON export.
 
-A :class:`Trajectory` is a joint spline (``hstraj.spline.bspline.JointSpline``, or anything with the
-same interface) plus the names of the joints it drives. It answers ``traj(t, order)`` with
+A :class:`Trajectory` is a joint spline plus the names of the joints it drives. The spline
+is the piecewise-polynomial (Hermite) form of :mod:`hstraj.spline.piecewise`, the one the
+optimizers and the feasibility verdict evaluate (or any object with the same interface);
+its B-spline control points are one call away (``traj.spline.to_bspline()``) and go into
+:meth:`Trajectory.to_dict` (``result.json``). It answers ``traj(t, order)`` with
 shape ``(len(t), n_joints)`` like ``scipy.interpolate.BSpline(x, nu)``, samples itself on
 a uniform time grid, and writes the samples for a controller:
 
@@ -177,9 +180,9 @@ class Trajectory:
     """A joint trajectory: a spline through the via points plus its joint names.
 
     Args:
-        spline: a ``JointSpline`` (or an object with the same interface: callable
-            ``(t (N,), order) -> (N, n_joints)``, attributes ``degree``, ``via_times``,
-            ``duration``).
+        spline: a :class:`~hstraj.spline.piecewise.PiecewisePolynomial` (or an object with
+            the same interface: callable ``(t (N,), order) -> (N, n_joints)``, attributes
+            ``degree``, ``via_times``, ``duration``; optionally ``to_bspline()``).
         joint_names: names of the joints, one per spline column, unique, non-empty.
 
     Raises:
@@ -190,7 +193,8 @@ class Trajectory:
         for attr in ("degree", "via_times", "duration"):
             if not hasattr(spline, attr):
                 raise SplineError(
-                    f"the spline has no '{attr}'; pass a hstraj.spline.bspline.JointSpline"
+                    f"the spline has no '{attr}'; pass a hstraj.spline.piecewise."
+                    "PiecewisePolynomial (hstraj.interpolate builds one)"
                 )
         if not callable(spline):
             raise SplineError("the spline is not callable as spline(t, order)")
@@ -256,8 +260,9 @@ class Trajectory:
 
     @property
     def via_points(self) -> FloatArray:
-        """Positions at the via times (n_via, n_joints) [rad]."""
-        return _frozen(self(self._via_times, 0))
+        """Positions at the via times (n_via, n_joints) [rad] (the spline's own, if it has them)."""
+        exact = getattr(self._spline, "via_points", None)
+        return _frozen(self(self._via_times, 0) if exact is None else exact)
 
     def __call__(self, t: float | ArrayLike, order: int = 0) -> FloatArray:
         """Evaluate the trajectory or one of its derivatives.
@@ -424,6 +429,34 @@ class Trajectory:
         except ValueError as exc:  # pragma: no cover - sample() already rejects non-finite
             raise OutputError(f"cannot write '{path}': {exc}") from exc
         return atomic_write_text(path, text + "\n")
+
+    def to_dict(self) -> dict[str, Any]:
+        """What ``result.json`` says of the trajectory (JSON-ready; radians and seconds).
+
+        ``bspline`` holds the paper's clamped B-spline, so that
+        ``scipy.interpolate.BSpline(knots, control_points, degree)`` rebuilds the trajectory
+        without hstraj.
+
+        Returns:
+            ``joint_names``, ``degree``, ``duration`` [s], ``via_times`` (n_via,) [s] and,
+            when the spline has a B-spline form, ``bspline`` {``degree``, ``knots``
+            (n_ctrl + degree + 1,) [s], ``control_points`` (n_ctrl, n_joints) [rad]}.
+        """
+        doc: dict[str, Any] = {
+            "joint_names": list(self._names),
+            "degree": self.degree,
+            "duration": self._duration,
+            "via_times": self._via_times.tolist(),
+        }
+        to_bspline = getattr(self._spline, "to_bspline", None)
+        if to_bspline is not None:
+            form = to_bspline()
+            doc["bspline"] = {
+                "degree": int(form.degree),
+                "knots": np.asarray(form.knots, dtype=float).tolist(),
+                "control_points": np.asarray(form.control_points, dtype=float).tolist(),
+            }
+        return doc
 
 
 def _ros_duration(t: float) -> tuple[int, int]:

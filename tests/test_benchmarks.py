@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import hstraj.planner as planner
-from hstraj.spline.bspline import interpolate
+from hstraj.spline.bspline import interpolate_bspline
 from hstraj.timing.problem import TimingProblem
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -38,7 +38,7 @@ def test_exact_check_against_dense_sampling(bench, data) -> None:
     got = C.exact_check(data.q_via, dt, 5, data.limits)
     # Independent reference: dense sampling of the rebuilt spline (a lower bound on each
     # peak that converges to it).
-    spline = interpolate(data.q_via, dt, 5)
+    spline = interpolate_bspline(data.q_via, dt, 5)
     t = np.linspace(0.0, spline.duration, 200_001)
     sampled = max(
         float((np.abs(spline(t, 1)).max(axis=0) / data.limits.velocity).max()),

@@ -125,3 +125,18 @@ def test_cli_method_list_matches_the_planner() -> None:
 
     assert cli.METHODS == planner.METHODS
     assert cli.DEFAULT_METHOD == planner.DEFAULT_METHOD
+
+
+def test_result_json_rebuilds_the_trajectory_with_scipy_alone(planned: tuple[Path, dict]) -> None:
+    """result.json's B-spline (degree, knots, control points) gives trajectory.csv back."""
+    from scipy.interpolate import BSpline
+
+    out, res = planned
+    b = res["trajectory"]["bspline"]
+    spline = BSpline(np.array(b["knots"]), np.array(b["control_points"]), b["degree"])
+    assert b["degree"] == 5 and spline.t[-1] == res["total_time"]
+    data = read_csv(out / "trajectory.csv").samples
+    inside = data.time <= res["total_time"]
+    for order, arr in enumerate((data.position, data.velocity, data.acceleration, data.jerk)):
+        np.testing.assert_allclose(spline(data.time[inside], nu=order), arr[inside], rtol=0,
+                                   atol=1e-10 * max(1.0, np.abs(arr).max()))

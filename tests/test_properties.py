@@ -648,7 +648,7 @@ def test_the_reference_is_not_the_code_under_test() -> None:
     check_plan(result, problem, 5, 200)
     from dataclasses import replace
 
-    from hstraj.spline.bspline import interpolate
+    from hstraj.spline.piecewise import interpolate
     from hstraj.trajectory import Trajectory
 
     fast = result.intervals * 0.98
@@ -708,11 +708,12 @@ def test_a_timing_that_breaks_a_limit_is_stretched_onto_it(spline: str) -> None:
     assert max(r.max() for r in result.peak_ratio.values()) == pytest.approx(1.0, abs=1e-8)
 
 
-def test_the_verdict_takes_the_worse_of_two_roundings() -> None:
-    """Intervals of 5.6 ms beside 80 s: the B-spline form's jerk is 3e-8 low; not trusted.
+def test_the_verdict_holds_for_disparate_intervals() -> None:
+    """Intervals of 5.6 ms beside 80 s: the B-spline form's jerk was 3e-8 low.
 
     Found by the properties: the final stretch used the B-spline form's peaks only and left
-    the true jerk peak 4.6e-8 above its limit. The extended-precision rebuild is the judge.
+    the true jerk peak 4.6e-8 above its limit. The verdict now reads the Hermite form, the
+    one the trajectory evaluates; the extended-precision rebuild is the judge.
     """
     a = 0.99999
     q = np.full((16, 5), a)
@@ -727,28 +728,32 @@ def test_the_verdict_takes_the_worse_of_two_roundings() -> None:
     check_plan(result, JointProblem(q, limits, ""), 3, 1)
 
 
-@pytest.mark.xfail(
-    reason="known gap, for hstraj.spline: the B-spline form that Trajectory evaluates (and "
-    "exports) is solved by collocation, which loses digits for very disparate intervals; "
-    "the Hermite form the optimizers and the verdict use does not",
-    strict=False,
-)
 def test_export_accuracy_for_disparate_intervals() -> None:
-    """Samples of an exported trajectory should match the exact spline to 1e-9 relative.
+    """Samples of an exported trajectory match the exact spline to 1e-9 relative.
 
     Intervals of 1 ms beside 400 s (a timing tsqp returned out of budget): the trajectory
-    swings to 250 rad and its B-spline evaluation is 5e-5 rad off mid-segment (2e-7
-    relative), while its via points and its peaks (Hermite form) are right.
+    swings to 250 rad. Its B-spline collocation form was 5e-5 rad off mid-segment (2e-7
+    relative); the Hermite form that Trajectory now evaluates and exports is not. Its
+    B-spline control points (``to_bspline``), evaluated by scipy, are right too.
     """
-    from hstraj.spline.bspline import interpolate
+    from hstraj.spline.piecewise import interpolate
 
     q = np.zeros((10, 5))
     q[4, 4], q[6, 3], q[8, 2] = 1.5, 2.42994579, 2.54008214
     dt = np.array([1.0018148e-03, 1.0018148e-03, 1.0018148e-03, 8.42516587, 7.8279698,
                    242.957462, 242.957712, 417.406811, 417.407947])
-    spline = interpolate(q, dt, 5)
-    exact = ExtendedReference(np.asarray(spline.via_times), q, 5)
-    t = np.linspace(0.0, spline.duration, 3001)
-    p = spline(t)
-    mag = 1.0 + np.abs(p).max()
-    assert np.abs(p - exact(t, 0)).max() <= 1e-9 * mag
+    from hstraj.trajectory import Trajectory
+
+    traj = Trajectory(interpolate(q, dt, 5), [f"j{i}" for i in range(5)])
+    exact = ExtendedReference(np.asarray(traj.via_times), q, 5)
+    samples = traj.sample(3000.0 / traj.duration)
+    inside = samples.time <= traj.duration
+    t = samples.time[inside]
+    mag = 1.0 + np.abs(samples.position).max()
+    assert mag > 100.0  # the swing that the collocation form got wrong
+    for order, arr in enumerate((samples.position, samples.velocity)):
+        scale = mag if order == 0 else np.abs(arr).max()
+        assert np.abs(arr[inside] - exact(t, order)).max() <= 1e-9 * scale, order
+    form = traj.spline.to_bspline()
+    rebuilt = BSpline(np.asarray(form.knots), np.asarray(form.control_points), 5)
+    assert np.abs(rebuilt(t) - exact(t, 0)).max() <= 1e-9 * mag

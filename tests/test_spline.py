@@ -18,7 +18,7 @@ from scipy.interpolate import BSpline, PPoly, make_interp_spline
 from scipy.optimize import minimize_scalar
 
 from hstraj.errors import SplineError
-from hstraj.spline.bspline import JointSpline, interpolate
+from hstraj.spline.bspline import JointSpline, interpolate_bspline
 from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.spline.peaks import PeakBatch, Peaks, peak_ratios, position_excess, time_scale
 from hstraj.timing.limits import Boundary, Limits
@@ -128,7 +128,7 @@ def test_spline_matches_scipy_make_interp_spline(rng, p, n_via, n_joints):
     q = smooth_path(rng, n_via, n_joints)
     dt = rng.uniform(0.2, 2.0, n_via - 1)
     ref = scipy_spline(q, dt, p)
-    spl = interpolate(q, dt, p)
+    spl = interpolate_bspline(q, dt, p)
     t, knots = knot_vector(dt, p)
     np.testing.assert_allclose(spl.knots, knots, rtol=0, atol=1e-12)
     np.testing.assert_allclose(spl.via_times, t, rtol=0, atol=1e-12)
@@ -150,7 +150,7 @@ def test_interpolation_and_boundary_conditions(rng, p):
     q = smooth_path(rng, 9, n)
     dt = rng.uniform(0.3, 1.5, 8)
     bnd = Boundary(rng.normal(size=n), rng.normal(size=n), rng.normal(size=n), rng.normal(size=n))
-    spl = interpolate(q, dt, p, bnd)
+    spl = interpolate_bspline(q, dt, p, bnd)
     t = spl.via_times
     np.testing.assert_allclose(spl(t), q, rtol=0, atol=1e-9)  # Eq. (8)
     np.testing.assert_allclose(spl(t[[0, -1]], 1), [bnd.start_velocity, bnd.end_velocity],
@@ -187,7 +187,7 @@ def one_sided_values(pp: PPoly, x: np.ndarray, order: int) -> tuple[np.ndarray, 
 def test_continuity_at_knots(rng, p):
     q = smooth_path(rng, 7, 3)
     dt = rng.uniform(0.2, 2.0, 6)
-    spl = interpolate(q, dt, p)
+    spl = interpolate_bspline(q, dt, p)
     pps = [PPoly.from_spline((spl.knots, spl.control_points[:, j], p)) for j in range(3)]
     interior = spl.via_times[1:-1]
     for order in range(p + 1):
@@ -204,7 +204,7 @@ def test_continuity_at_knots(rng, p):
 def test_derivatives_match_finite_differences(rng, p):
     q = smooth_path(rng, 6, 2)
     dt = rng.uniform(0.5, 1.5, 5)
-    spl = interpolate(q, dt, p)
+    spl = interpolate_bspline(q, dt, p)
     h = 1e-5
     ts = np.linspace(h, spl.duration - h, 257)
     for order in range(1, 4):
@@ -218,7 +218,7 @@ def test_derivatives_match_finite_differences(rng, p):
 
 def test_joint_spline_call_contract(rng):
     q = smooth_path(rng, 4, 3)
-    spl = interpolate(q, [1.0, 0.5, 2.0], 5)
+    spl = interpolate_bspline(q, [1.0, 0.5, 2.0], 5)
     assert spl(0.7).shape == (1, 3)
     assert spl(np.array([0.0, 3.5]), 3).shape == (2, 3)
     np.testing.assert_allclose(spl.via_points, q, atol=1e-12)
@@ -247,7 +247,7 @@ def test_exact_peaks_match_refined_reference(rng, p, n_via, n_joints):
         ref_spl = scipy_spline(q, dt, p)
         ref = reference_peaks(ref_spl, knot_vector(dt, p)[0])
         fast = PeakEvaluator(q, p).peaks(dt)
-        slow = interpolate(q, dt, p).peaks()
+        slow = interpolate_bspline(q, dt, p).peaks()
         ts = np.linspace(0, dt.sum(), 20001)
         for key in ref:
             scale = np.abs(ref[key]).max() + 1e-300
@@ -342,7 +342,7 @@ def test_position_range_overshoot_and_excess(rng):
     q = np.array([[0.0, 0.0], [1.0, -0.5], [1.0, -0.5], [0.0, 0.0]])
     dt = np.array([1.0, 0.2, 1.0])
     for p in (3, 5):
-        spl = interpolate(q, dt, p)
+        spl = interpolate_bspline(q, dt, p)
         ref = reference_peaks(scipy_spline(q, dt, p), spl.via_times)
         pk = PeakEvaluator(q, p).peaks(dt)
         assert pk.position_max[0] > 1.0 + 1e-3 and pk.position_min[1] < -0.5 - 1e-3
@@ -371,7 +371,7 @@ def test_peaks_batch_equals_peaks_rows(rng, p):
         assert all(arr.shape == (bsz, 6) for arr in batch.values())
         for b in range(bsz):
             one = ev.peaks(dts[b])
-            slow = interpolate(q, dts[b], p).peaks()
+            slow = interpolate_bspline(q, dts[b], p).peaks()
             for key in batch:
                 np.testing.assert_allclose(batch[key][b], getattr(one, key), rtol=1e-13, atol=1e-14)
                 np.testing.assert_allclose(batch[key][b], getattr(slow, key), rtol=1e-9, atol=1e-12)
@@ -402,7 +402,7 @@ def test_time_scale_makes_max_ratio_exactly_one(rng, p):
         dt = rng.uniform(0.2, 2.0, 6)
         s = time_scale(ev.peaks(dt), limits)
         assert isinstance(s, float) and s > 0
-        scaled = interpolate(ev.q_via, s * dt, p)
+        scaled = interpolate_bspline(ev.q_via, s * dt, p)
         assert scaled.peaks().max_ratio(limits) == pytest.approx(1.0, abs=1e-9)
         ref = reference_peaks(scipy_spline(ev.q_via, s * dt, p), scaled.via_times, samples=100)
         worst = max(np.max(ref[k] / getattr(limits, k))
@@ -415,7 +415,7 @@ def test_stretching_intervals_is_time_scaling(rng, p):
     q = smooth_path(rng, 5, 2)
     dt = rng.uniform(0.5, 1.5, 4)
     s = 1.7
-    a, b = interpolate(q, dt, p), interpolate(q, s * dt, p)
+    a, b = interpolate_bspline(q, dt, p), interpolate_bspline(q, s * dt, p)
     ts = np.linspace(0, a.duration, 301)
     for order in range(4):
         np.testing.assert_allclose(b(s * ts, order) * s**order, a(ts, order), atol=1e-9)
@@ -480,7 +480,7 @@ def test_ratios_shapes():
 )
 def test_bad_inputs_raise(q, dt, degree, match):
     with pytest.raises(SplineError, match=match):
-        interpolate(q, dt, degree)
+        interpolate_bspline(q, dt, degree)
     with pytest.raises(SplineError, match=match):
         PeakEvaluator(q, degree).peaks(dt)
 
@@ -494,7 +494,7 @@ def test_bad_batch_and_boundary_inputs():
     with pytest.raises(SplineError, match="3 joints"):
         PeakEvaluator(np.zeros((4, 2)), 5, Boundary.rest(3))
     with pytest.raises(SplineError, match="Boundary"):
-        interpolate(np.zeros((4, 2)), [1.0, 1.0, 1.0], 5, boundary="rest")
+        interpolate_bspline(np.zeros((4, 2)), [1.0, 1.0, 1.0], 5, boundary="rest")
 
 
 @pytest.mark.parametrize("p", [3, 5])
@@ -502,7 +502,7 @@ def test_ill_conditioned_intervals_raise(rng, p):
     q = smooth_path(rng, 5, 2)
     bad = np.array([1.0, 1e-12, 1e3, 1.0])
     with pytest.raises(SplineError, match="ill-conditioned"):
-        interpolate(q, bad, p)
+        interpolate_bspline(q, bad, p)
     with pytest.raises(SplineError, match="ill-conditioned"):
         PeakEvaluator(q, p).peaks(bad)
     with pytest.raises(SplineError, match=r"ill-conditioned.*batch rows \[1\]"):
@@ -521,7 +521,7 @@ def test_quintic_condition_estimate_refuses_disparate_intervals(rng):
     with pytest.raises(SplineError, match="condition number"):
         PeakEvaluator(q, 5).peaks(dt)
     with pytest.raises(SplineError, match="condition number"):
-        interpolate(q, dt, 5)
+        interpolate_bspline(q, dt, 5)
 
 
 def test_overflowing_peaks_raise():
@@ -547,7 +547,7 @@ def test_property_via_points_and_peak_bounds(p, n_via, n_joints, seed):
     rng = np.random.default_rng(seed)
     q = rng.normal(size=(n_via, n_joints))
     dt = rng.uniform(0.05, 5.0, n_via - 1)
-    spl = interpolate(q, dt, p)
+    spl = interpolate_bspline(q, dt, p)
     np.testing.assert_allclose(spl(spl.via_times), q, atol=1e-9)
     pk = PeakEvaluator(q, p).peaks(dt)
     ts = np.linspace(0, spl.duration, 4001)

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.interpolate import BSpline, PPoly
+from scipy.interpolate import BSpline, PPoly, make_interp_spline
 
 from hstraj.errors import OutputError, SplineError
 from hstraj.io.case import load_case
-from hstraj.spline.bspline import interpolate
+from hstraj.spline.piecewise import interpolate
 from hstraj.timing.limits import Boundary
 from hstraj.trajectory import Samples, Trajectory, read_csv, read_json, sample_times
 
@@ -46,9 +46,18 @@ def planned(request):
 
 
 def scipy_bspline(traj: Trajectory) -> BSpline:
-    """An independent evaluator: scipy's BSpline on the spline's own knots and controls."""
-    spline = traj.spline
-    return BSpline(np.asarray(spline.knots), np.asarray(spline.control_points), spline.degree)
+    """An independent evaluator: scipy's own interpolating spline through the via points.
+
+    ``make_interp_spline`` on the trajectory's via times and via points, with the clamped
+    knots of Eq. (6) and rest boundary conditions (Eq. 9): scipy's collocation solve.
+    """
+    p = traj.degree
+    t = np.asarray(traj.via_times)
+    knots = np.concatenate((np.full(p, t[0]), t, np.full(p, t[-1])))
+    zero = np.zeros(traj.n_joints)
+    ends = [(1, zero)] if p == 3 else [(1, zero), (2, zero)]
+    return make_interp_spline(t, np.asarray(traj.spline.via_points), k=p, t=knots,
+                              bc_type=(ends, ends))
 
 
 def exact_peaks(bspline: BSpline, order: int) -> np.ndarray:
@@ -221,7 +230,7 @@ def test_csv_reproduces_exact_peaks_within_sampling_error(planned, tmp_path):
     peaks = [exact_peaks(ref, k) for k in range(6)]
     assert np.all(peaks[1] > 0.05) and np.all(peaks[3] > 0.05)  # a real motion on every joint
     columns = (data.position, data.velocity, data.acceleration, data.jerk)
-    knots = np.unique(np.asarray(traj.spline.knots))
+    knots = np.asarray(traj.via_times)
     t_mid = data.time[1:-2]  # centres of the differences on the uniform part of the grid
     near_knot = np.min(np.abs(t_mid[:, None] - knots[None, :]), axis=1) <= h
     for k in (1, 2, 3):
@@ -319,3 +328,32 @@ def test_exports_are_atomic_when_folder_missing(planned, tmp_path):
     with pytest.raises(OutputError, match="does not exist"):
         traj.to_csv(tmp_path / "nope" / "t.csv")
     assert list(tmp_path.iterdir()) == []
+
+
+# -- issue 10 item 3: one trajectory form (the Hermite piecewise polynomial) -----------------
+
+
+def test_trajectory_evaluates_the_form_the_verdict_uses(planned):
+    """Trajectory, its peaks and the optimizers' evaluator share one set of coefficients."""
+    from hstraj.spline.evaluator import PeakEvaluator
+
+    traj, q_via, dt = planned
+    a, b = traj.spline.peaks(), PeakEvaluator(q_via, traj.degree, Boundary.rest(6)).peaks(dt)
+    for key in ("position_min", "position_max", "velocity", "acceleration", "jerk"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    np.testing.assert_array_equal(traj.via_points, q_via)
+
+
+def test_trajectory_dict_rebuilds_with_scipy_alone(planned):
+    """What result.json carries: the B-spline (degree, knots, control points)."""
+    traj, _, _ = planned
+    d = json.loads(json.dumps(traj.to_dict()))  # JSON-ready
+    b = d["bspline"]
+    rebuilt = BSpline(np.array(b["knots"]), np.array(b["control_points"]), b["degree"])
+    t = np.linspace(0.0, traj.duration, 301)
+    for order in range(4):
+        want = traj(t, order)
+        np.testing.assert_allclose(rebuilt(t, nu=order), want, rtol=0,
+                                   atol=1e-11 * max(np.abs(want).max(), 1.0))
+    assert d["duration"] == traj.duration and d["joint_names"] == list(NAMES)
+    assert d["via_times"] == traj.via_times.tolist() and d["degree"] == traj.degree

@@ -4,5 +4,7 @@ Modules: :mod:`~hstraj.spline.hermite` (the Hermite-form solve and input checks)
 :mod:`~hstraj.spline.kernels` (exact peaks of piecewise polynomials),
 :mod:`~hstraj.spline.peaks` (`Peaks`, `PeakBatch`, peak ratios, time scaling),
 :mod:`~hstraj.spline.evaluator` (`PeakEvaluator`, the optimizers' inner loop),
-:mod:`~hstraj.spline.bspline` (the paper's B-spline form: `JointSpline`, `interpolate`).
+:mod:`~hstraj.spline.piecewise` (`PiecewisePolynomial`, `interpolate`: the one trajectory form
+that the verdict checks and `Trajectory` evaluates and exports),
+:mod:`~hstraj.spline.bspline` (the paper's B-spline form: `JointSpline`, `interpolate_bspline`).
 """

@@ -1,10 +1,17 @@
-"""The paper's B-spline form: `JointSpline` and `interpolate` (Eq. 4-10).
+"""The paper's B-spline form: `JointSpline` and `interpolate_bspline` (Eq. 4-10).
 
-:func:`interpolate` follows the paper: the knots are the via-point times with the end knots
-repeated ``p + 1`` times (Eq. 6), the control points solve the interpolation conditions
-(Eq. 8) and the boundary conditions (Eq. 9) as one banded system, and the derivative curves
-come from the control-point recursion (Eq. 10). It returns a :class:`JointSpline`. The same
-spline, in Hermite form, is what :class:`~hstraj.spline.evaluator.PeakEvaluator` evaluates.
+The trajectory that hstraj evaluates, verifies and exports is the piecewise-polynomial
+(Hermite) form of :mod:`hstraj.spline.piecewise`; its
+:meth:`~hstraj.spline.piecewise.PiecewisePolynomial.to_bspline` gives the same spline as a
+:class:`JointSpline` (degree, knots, control points) for those who want the paper's form.
+
+:func:`interpolate_bspline` solves for the control points as the paper does: the knots are
+the via-point times with the end knots repeated ``p + 1`` times (Eq. 6), the control points
+solve the interpolation conditions (Eq. 8) and the boundary conditions (Eq. 9) as one banded
+system, and the derivative curves come from the control-point recursion (Eq. 10). It
+returns a :class:`JointSpline`. It is kept as an independent route (the tests check the
+Hermite form against it); its collocation solve loses digits when neighbouring intervals
+are very disparate (1 ms beside 400 s: 2e-7 relative), the Hermite form does not.
 """
 
 from __future__ import annotations
@@ -68,7 +75,8 @@ def _end_rows(knots: FloatArray, degree: int, order: int) -> tuple[FloatArray, F
 class JointSpline:
     """A clamped B-spline joint trajectory (Eq. 4): ``q(t) = sum_i N_{i,p}(t) P_i``.
 
-    Built by :func:`interpolate`. Calling it evaluates positions or derivatives of every joint.
+    Built by :meth:`~hstraj.spline.piecewise.PiecewisePolynomial.to_bspline` or
+    :func:`interpolate_bspline`. Calling it evaluates positions or derivatives of every joint.
 
     Args:
         degree: 3 or 5.
@@ -188,7 +196,7 @@ class JointSpline:
         return Peaks._trusted(out[:, :, 0], self.rest_to_rest)
 
 
-def interpolate(
+def interpolate_bspline(
     q_via: ArrayLike,
     dt: ArrayLike,
     degree: int = 5,
@@ -291,4 +299,4 @@ def interpolate(
 
 
 
-__all__ = ["JointSpline", "interpolate"]
+__all__ = ["JointSpline", "interpolate_bspline"]

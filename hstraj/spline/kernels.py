@@ -18,7 +18,8 @@ problems iterate on every bracket under a mask instead of gathering the ones wit
 and Newton starts from a quadratic model that usually needs three evaluations.
 
 The input is the normalized segment coefficients of :meth:`_Hermite.coefficients
-<hstraj.spline.hermite._Hermite.coefficients>` (or of a :class:`JointSpline`).
+<hstraj.spline.hermite._Hermite.coefficients>` (the same numbers that a
+:class:`~hstraj.spline.piecewise.PiecewisePolynomial` holds).
 """
 
 from __future__ import annotations
