@@ -1,0 +1,431 @@
+"""Files, folders, sizes, signals and numbers at the edges (issue 13, classes 5-9).
+
+5. one output folder holds exactly one run's files: an earlier run's extra outputs are
+   removed (and named), and the folder is locked while a run moves its files in;
+6. inputs that are not regular files (a FIFO, ``/dev/zero``, a folder), files over the
+   size bounds, and URDFs of more links than the bound are refused before anything reads
+   them whole or hands them to Pinocchio, each with one line;
+7. long trajectories: the CSV and JSON are streamed (memory does not grow with the file),
+   the animation's frames are capped (with a note in the page), and what can be checked
+   before planning (the sample count of the shortest possible plan) is;
+8. names and numbers at the edges: over-long path components and case names, extreme
+   ``--rate`` values, stretch factors a hair above 1, folders that exist but take no files;
+9. interrupted runs: stale staging folders are removed by the next run into the folder,
+   SIGTERM is handled like SIGINT, and start-up is inside the clean-error path.
+
+Each class is a table run through the command line (in-process and, where a signal or a
+hang is involved, a real subprocess with a timeout) and, where there is one, the API.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import hstraj
+from hstraj.cli import main
+from hstraj.errors import CaseError, HstrajError, OutputError, RobotError
+
+from .urdf_text import J, chain_urdf, joint_case, write_robot
+
+ARM = [J("a", "revolute", -2.0, 2.0), J("b", "revolute", -2.0, 2.0)]
+Q = [[0.0, 0.0], [0.8, -0.5], [1.2, 0.4]]
+FAST = ["--max-evals", "60", "--quiet"]
+PY = [sys.executable, "-m", "hstraj"]
+
+
+def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def _one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def _case(tmp: Path, *, visual: bool = False, **kwargs: object) -> Path:
+    urdf = write_robot(tmp, ARM, visual=visual)
+    path = tmp / "case.toml"
+    path.write_text(joint_case(urdf, kwargs.pop("q", Q), **kwargs), encoding="utf-8")  # type: ignore[arg-type]
+    return path
+
+
+def _files(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if not p.is_dir())
+
+
+# -- 5. outputs of different runs ----------------------------------------------------------
+
+MIXED_RUNS = [
+    # first run's options, second run's options, files the folder must hold afterwards
+    (["--spline", "quintic"], ["--spline", "cubic", "--no-plots"],
+     ["result.json", "trajectory.csv", "trajectory.json"]),
+    (["--spline", "quintic"], ["--spline", "cubic", "--no-html"],
+     ["profiles.png", "profiles.svg", "result.json", "trajectory.csv", "trajectory.json"]),
+    (["--no-plots"], ["--no-plots", "--no-html"],
+     ["result.json", "trajectory.csv", "trajectory.json"]),
+]
+
+
+@pytest.mark.parametrize(("first", "second", "expected"), MIXED_RUNS)
+def test_a_folder_holds_one_runs_files(
+    first: list[str], second: list[str], expected: list[str], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    case, out = _case(tmp_path, visual=True), tmp_path / "out"
+    code, _, err = _run(["plan", str(case), "--out", str(out), *FAST, *first], capsys)
+    assert code == 0, err
+    (out / "notes.txt").write_text("mine\n")  # not an hstraj output: never touched
+    code, stdout, err = _run(["plan", str(case), "--out", str(out), "--max-evals", "60",
+                              *second], capsys)
+    assert code == 0, err
+    assert _files(out) == sorted([*expected, "notes.txt"])
+    removed = sorted(set(_files_of_first(first)) - set(expected))
+    for name in removed:
+        assert name in stdout  # the run says which earlier files it removed
+    doc = json.loads((out / "result.json").read_text())
+    spline = second[second.index("--spline") + 1] if "--spline" in second else "quintic"
+    assert doc["spline"] == spline
+    assert json.loads((out / "trajectory.json").read_text())["hstraj"]["degree"] == (
+        3 if spline == "cubic" else 5)
+
+
+def _files_of_first(first: list[str]) -> list[str]:
+    names = ["result.json", "trajectory.csv", "trajectory.json"]
+    if "--no-plots" not in first:
+        names += ["profiles.png", "profiles.svg"]
+    if "--no-html" not in first:
+        names.append("animation.html")
+    return names
+
+
+def test_the_folder_lock_holds_back_a_second_run(tmp_path: Path) -> None:
+    """While another process holds the folder, a run stages its files but moves none."""
+    from hstraj.cli import folder_lock
+
+    case, out = _case(tmp_path), tmp_path / "out"
+    out.mkdir()
+    with folder_lock(out):
+        proc = subprocess.Popen([*PY, "plan", str(case), "--out", str(out), "--no-html",
+                                 "--no-plots", *FAST], stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 120
+        while not any(p.name == "trajectory.json" for p in out.glob(".hstraj-stage-*/*")):
+            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(0.3)
+        assert not (out / "result.json").exists()  # staged, waiting for the lock
+    assert proc.wait(timeout=120) == 0
+    assert _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
+
+
+def test_concurrent_runs_leave_one_runs_files(tmp_path: Path) -> None:
+    case, out = _case(tmp_path), tmp_path / "out"
+    procs = [
+        subprocess.Popen([*PY, "plan", str(case), "--out", str(out), "--no-html", "--no-plots",
+                          "--spline", spline, *FAST], stderr=subprocess.PIPE, text=True)
+        for spline in ("cubic", "quintic", "cubic", "quintic")
+    ]
+    assert [p.wait(timeout=300) for p in procs] == [0, 0, 0, 0]
+    assert _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
+    spline = json.loads((out / "result.json").read_text())["spline"]
+    degree = json.loads((out / "trajectory.json").read_text())["hstraj"]["degree"]
+    assert degree == (3 if spline == "cubic" else 5)
+
+
+# -- 6. huge inputs and non-regular files --------------------------------------------------
+
+
+def _fifo(tmp: Path, name: str) -> Path:
+    path = tmp / name
+    os.mkfifo(path)
+    return path
+
+
+def _sparse(tmp: Path, name: str, size: int) -> Path:
+    path = tmp / name
+    with open(path, "wb") as handle:
+        handle.truncate(size)
+    return path
+
+
+def _many_links(tmp: Path, n: int) -> Path:
+    joints = [J(f"j{k}", "revolute", -1.0, 1.0) for k in range(n)]
+    path = tmp / "many.urdf"
+    path.write_text(chain_urdf(joints, visual=False), encoding="utf-8")
+    return path
+
+
+NOT_REGULAR = [
+    # (label, make the case path or the URDF path, which one, words of the message)
+    ("case is a FIFO", lambda t: _fifo(t, "case.toml"), "case", ("not a regular file",)),
+    ("case is /dev/zero", lambda t: Path("/dev/zero"), "case", ("not a regular file",)),
+    ("case is too large", lambda t: _sparse(t, "case.toml", 64 * 2**20), "case",
+     ("too large", "MB")),
+    ("URDF is a FIFO", lambda t: _fifo(t, "robot.urdf"), "urdf", ("not a regular file",)),
+    ("URDF is /dev/zero", lambda t: Path("/dev/zero"), "urdf", ("not a regular file",)),
+    ("URDF is too large", lambda t: _sparse(t, "robot.urdf", 300 * 2**20), "urdf",
+     ("too large", "MB")),
+    ("URDF of 6000 links", lambda t: _many_links(t, 6000), "urdf", ("links", "at most")),
+]
+
+
+def _not_regular_case(tmp: Path, make: object, which: str) -> Path:
+    target = make(tmp)  # type: ignore[operator]
+    if which == "case":
+        return target
+    path = tmp / "case.toml"
+    path.write_text(joint_case(target, Q, joint_names=None), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(("label", "make", "which", "words"), NOT_REGULAR,
+                         ids=[r[0] for r in NOT_REGULAR])
+def test_non_regular_and_huge_inputs_cli(
+    label: str, make: object, which: str, words: tuple[str, ...], tmp_path: Path
+) -> None:
+    case = _not_regular_case(tmp_path, make, which)
+    out = tmp_path / "out"
+    # a subprocess with a timeout: without the fix these hang, eat memory or segfault
+    proc = subprocess.run([*PY, "plan", str(case), "--out", str(out), "--no-html",
+                           "--no-plots", *FAST], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    line = _one_line(proc.stderr)
+    for w in words:
+        assert w in line, line
+    assert not out.exists() or _files(out) == []
+
+
+API_NOT_REGULAR = [
+    ("load_case of a FIFO", lambda t: hstraj.load_case(_fifo(t, "c.toml")), CaseError,
+     "not a regular file"),
+    ("load_case of /dev/zero", lambda t: hstraj.load_case("/dev/zero"), CaseError,
+     "not a regular file"),
+    ("load_robot of a FIFO", lambda t: hstraj.load_robot(_fifo(t, "r.urdf")), RobotError,
+     "not a regular file"),
+    ("load_robot of /dev/zero", lambda t: hstraj.load_robot("/dev/zero"), RobotError,
+     "not a regular file"),
+    ("load_robot of 6000 links", lambda t: hstraj.load_robot(_many_links(t, 6000)),
+     RobotError, "links"),
+]
+
+
+@pytest.mark.parametrize(("label", "call", "error", "words"), API_NOT_REGULAR,
+                         ids=[r[0] for r in API_NOT_REGULAR])
+def test_non_regular_and_huge_inputs_api(
+    label: str, call: object, error: type[HstrajError], words: str, tmp_path: Path
+) -> None:
+    code = (
+        "import sys, pathlib, hstraj\n"
+        f"sys.path.insert(0, {str(Path(__file__).parents[1])!r})\n"
+        f"from tests.test_reliability import API_NOT_REGULAR\n"
+        f"row = [r for r in API_NOT_REGULAR if r[0] == {label!r}][0]\n"
+        "try:\n    row[1](pathlib.Path(sys.argv[1]))\n"
+        "except row[2] as exc:\n    print('ERR', exc)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.startswith("ERR") and words in proc.stdout, proc.stdout
+
+
+def test_a_robot_of_many_links_within_the_bound_loads(tmp_path: Path) -> None:
+    robot = hstraj.load_robot(_many_links(tmp_path, 300))
+    assert robot.n_joints == 300
+
+
+# -- 7. long trajectories ------------------------------------------------------------------
+
+
+def _long_result(seconds: float) -> hstraj.PlanResult:
+    """A one-joint rest-to-rest plan of about ``seconds`` (slow limits)."""
+    dist = 1.0
+    v = 2.0 * dist / seconds
+    limits = hstraj.Limits([v], [100.0], [1000.0])
+    return hstraj.plan_joints([[0.0], [dist]], limits, spline="cubic", max_evals=60)
+
+
+def test_csv_and_json_are_streamed(tmp_path: Path) -> None:
+    result = _long_result(400.0)
+    traj = result.trajectory
+    for writer, name in ((traj.to_csv, "t.csv"), (traj.to_json, "t.json")):
+        tracemalloc.start()
+        writer(tmp_path / name, 250.0)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        size = (tmp_path / name).stat().st_size
+        assert size > 5_000_000
+        assert peak < size / 4, (name, peak, size)
+
+
+def test_streamed_json_is_the_document(tmp_path: Path) -> None:
+    result = _long_result(3.0)
+    path = result.trajectory.to_json(tmp_path / "t.json", 50.0)
+    assert json.loads(path.read_text()) == result.trajectory.json_document(50.0)
+
+
+def test_the_animation_frames_are_capped(tmp_path: Path) -> None:
+    from hstraj.animation import MAX_FRAMES
+
+    result = _long_result(3600.0)
+    robot = hstraj.load_robot(write_robot(tmp_path, [J("a", "revolute", -2.0, 2.0)]))
+    path = hstraj.export_html(robot, result.trajectory, tmp_path / "a.html")
+    page = path.read_text()
+    assert f"{MAX_FRAMES} frames" in page  # the note in the page
+    assert path.stat().st_size < 40_000_000
+
+
+def test_too_many_samples_is_refused_before_planning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    case = _case(tmp_path, acceleration=[1e-6, 1e-6], jerk=[1e-6, 1e-6])
+    start = time.process_time()
+    code, _, err = _run(["plan", str(case), "--out", str(tmp_path / "o"), "--rate", "1e5",
+                         "--method", "nhs", "--max-evals", "20000", "--quiet"], capsys)
+    line = _one_line(err)
+    assert code == 2
+    assert "--rate" in line and "samples" in line
+    assert "rate_hz" not in line
+    assert time.process_time() - start < 60  # no 20000-evaluation search ran first
+
+
+# -- 8. names and numbers at the edges -----------------------------------------------------
+
+EDGE_CLI = [
+    # (label, extra argv ({tmp} filled in), exit status, words of the last stderr line)
+    ("--out component of 300 bytes", ["--out", "{tmp}/" + "x" * 300], 2,
+     ("name too long",)),
+    ("--out under a 300-byte folder", ["--out", "{tmp}/" + "y" * 300 + "/out"], 2,
+     ("name too long",)),
+    ("--rate 1e308", ["--rate", "1e308"], 2, ("--rate", "at most")),
+    ("--rate 1e-300", ["--rate", "1e-300"], 2, ("--rate",)),
+    ("--out /proc", ["--out", "/proc"], 2, ("/proc", "does not accept")),
+    ("--out /proc/self", ["--out", "/proc/self"], 2, ("does not accept",)),
+    ("--stop-below 1e308", ["--stop-below", "1e308"], 0, ()),
+    ("--max-evals 10**30", ["--max-evals", "1" + "0" * 30], 2, ("--max-evals", "at most")),
+]
+
+
+@pytest.mark.parametrize(("label", "argv", "code", "words"), EDGE_CLI,
+                         ids=[r[0] for r in EDGE_CLI])
+def test_edges_cli(
+    label: str, argv: list[str], code: int, words: tuple[str, ...], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    case = _case(tmp_path)
+    args = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    if "--out" not in args:
+        args += ["--out", str(tmp_path / "out")]
+    got, _, err = _run(["plan", str(case), "--no-html", "--no-plots", *FAST, *args], capsys)
+    assert got == code, err
+    if words:
+        line = _one_line(err)
+        assert "internal error" not in line
+        for w in words:
+            assert w in line, line
+
+
+def test_a_long_case_name_gets_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    case = _case(tmp_path, name="n" * 400)
+    code, _, err = _run(["plan", str(case), "--no-html", "--no-plots", *FAST], capsys)
+    assert code == 0, err
+    (folder,) = (tmp_path / "hstraj-out").iterdir()
+    assert len(folder.name.encode()) <= 255 and folder.name.startswith("nnnn")
+    assert (folder / "result.json").exists()
+
+
+def test_a_tiny_rate_samples_both_ends(tmp_path: Path) -> None:
+    result = _long_result(3.0)
+    for rate in (1e-7, 1e-3, 0.2, 1.0 / result.total_time):
+        samples = result.trajectory.sample(rate)
+        assert samples.time[0] == 0.0 and samples.time[-1] == result.total_time
+        assert np.all(np.diff(samples.time) > 0)
+
+
+@pytest.mark.parametrize(
+    ("factor", "words"),
+    [(1.0000000001, "1 + 1e-10"), (1.5, "1.5 times"), (1.0000123, "1.0000123 times"),
+     (1.000000123, "1 + 1.23e-07")],
+)
+def test_a_stretch_factor_is_never_shown_as_one(factor: float, words: str) -> None:
+    from hstraj.planner import stretch_note
+
+    note = stretch_note(factor)
+    assert words in note, note
+    assert " 1 times" not in note
+
+
+# -- 9. interrupted runs -------------------------------------------------------------------
+
+
+def test_a_stale_stage_folder_is_removed(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                         ) -> None:
+    case, out = _case(tmp_path), tmp_path / "out"
+    stale = out / ".hstraj-stage-k1ll3d"
+    stale.mkdir(parents=True)
+    (stale / ".trajectory.csv.0badc0de.tmp.csv").write_text("half")
+    (out / ".result.json.deadbeef.tmp.json").write_text("half")  # an atomic write's temp
+    code, _, err = _run(["plan", str(case), "--out", str(out), "--no-html", "--no-plots",
+                         *FAST], capsys)
+    assert code == 0, err
+    assert _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
+    assert not stale.exists()
+
+
+def test_a_live_stage_folder_is_left_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                                           ) -> None:
+    from hstraj.cli import stage_folder
+
+    case, out = _case(tmp_path), tmp_path / "out"
+    out.mkdir()
+    with stage_folder(out) as live:  # another run, still writing
+        (live / "x.tmp").write_text("busy")
+        code, _, err = _run(["plan", str(case), "--out", str(out), "--no-html", "--no-plots",
+                             *FAST], capsys)
+        assert code == 0, err
+        assert (live / "x.tmp").exists()
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_during_planning_is_one_line(sig: int, code: int, tmp_path: Path) -> None:
+    case, out = _case(tmp_path), tmp_path / "out"
+    proc = subprocess.Popen([*PY, "plan", str(case), "--out", str(out), "--method", "hs",
+                             "--max-evals", "100000000", "--stop-below", "1e-9"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # well inside the search
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert "interrupted" in _one_line(err) or "terminated" in _one_line(err)
+    assert not out.exists() or _files(out) == []
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.01, 0.03, 0.06, 0.1, 0.2])
+def test_a_signal_at_start_up_is_at_most_one_line(delay: float, tmp_path: Path) -> None:
+    case = _case(tmp_path)
+    proc = subprocess.Popen([*PY, "plan", str(case), "--out", str(tmp_path / "out"), *FAST],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert "Traceback" not in err, err
+    assert len(err.strip().splitlines()) <= 1, err
+    assert proc.returncode in (0, 130, -signal.SIGINT), err
