@@ -49,10 +49,15 @@ FloatArray = NDArray[np.float64]
 __all__ = ["build_html", "export_html", "export_result_html"]
 
 ROBOT_NODE = "robot"
+JOINT_NODE = "hstraj/joints"  # spheres at the joints of a robot without any geometry
+#: At most this many animation frames: a longer trajectory is shown at a lower frame rate
+#: (the page says so), so the page stays below ~10 MB whatever the duration.
+MAX_FRAMES = 3600
 BACKGROUND = (0.96, 0.965, 0.975)  # uniform light grey: the robot reads well on it
 PATH_COLOR = 0x1F5FBF  # blue tool path
 VIA_COLOR = 0x2CA02C  # green via points
 FLOOR_COLOR = 0xB4B8BF
+JOINT_COLOR = 0xD62728  # red joint markers (robots without geometry)
 CAMERA_FOV_DEG = 75.0  # meshcat's default perspective camera
 CAMERA_DIRECTION = (1.0, -1.35, 0.75)  # from the front-right, above (world frame)
 
@@ -95,12 +100,26 @@ def _node_names(names: Sequence[str]) -> dict[str, str]:
     return out
 
 
-def _visualizer(robot: Robot, viewer: Any) -> Any:
-    """Pinocchio's MeshcatVisualizer on the robot's visuals, drawing into ``viewer``."""
+def _drawn_geometry(robot: Robot) -> tuple[Any, str]:
+    """The geometry to draw and a note for the page ("" when it is the URDF's visuals).
+
+    A URDF without ``<visual>`` elements is drawn with its collision geometry, and without
+    either with a sphere at every joint (``JOINT_NODE``); the page says which.
+    """
+    visual = robot.visual_model
+    if len(visual.geometryObjects) > 0:
+        return visual, ""
+    collision = robot.collision_model
+    if collision is not None and len(collision.geometryObjects) > 0:
+        return collision, "the URDF has no visual geometry: its collision geometry is drawn"
+    return visual, "the URDF has no visual geometry: its joints are drawn as spheres"
+
+
+def _visualizer(robot: Robot, viewer: Any, visual_model: Any) -> Any:
+    """Pinocchio's MeshcatVisualizer on ``visual_model``, drawing into ``viewer``."""
     import pinocchio as pin
     from pinocchio.visualize import MeshcatVisualizer
 
-    visual_model = robot.visual_model
     nodes = _node_names([g.name for g in visual_model.geometryObjects])
 
     class _Visualizer(MeshcatVisualizer):
@@ -118,7 +137,7 @@ def _visualizer(robot: Robot, viewer: Any) -> Any:
     return viz
 
 
-def _check_meshes(robot: Robot) -> None:
+def _check_meshes(robot: Robot, geometry: Any) -> None:
     """Refuse mesh or texture files outside the robot's folders before meshcat reads them.
 
     The robot loader already checked the URDF's mesh names (``hstraj.kinematics.urdf``); this
@@ -132,7 +151,7 @@ def _check_meshes(robot: Robot) -> None:
     def inside(p: Path) -> bool:
         return any(p == r or p.is_relative_to(r) for r in roots)
 
-    for geom in robot.visual_model.geometryObjects:
+    for geom in geometry.geometryObjects:
         mesh = getattr(geom, "meshPath", "") or ""
         if "/" not in mesh and os.sep not in mesh and "." not in mesh:
             continue  # a primitive: Pinocchio puts its kind ("BOX", ...) in meshPath
@@ -230,7 +249,7 @@ body {{ margin: 0; font-family: sans-serif; }}
 </head>
 <body>
 <div id="meshcat-pane"></div>
-<div id="hstraj-info"><b>{title}</b><br>{subtitle}<br>
+<div id="hstraj-info"><b>{title}</b><br>{subtitle}<br>{note}
 <span id="hstraj-time">t = 0.00 s</span> / {duration:.2f} s<br>
 <small>drag: rotate &middot; scroll: zoom &middot; right-drag: pan &middot;
 Open Controls: play / pause / time &middot; URL #t=1.5: pause at 1.5 s</small></div>
@@ -274,6 +293,91 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 """
 
 
+def _frame_rate(fps: object, duration: float) -> tuple[float, str]:
+    """Animation keys per second, capped so that there are at most `MAX_FRAMES`, and a note."""
+    try:
+        rate = float(fps)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise OutputError(f"fps must be a number, got {fps!r}") from None
+    if isinstance(fps, bool) or not math.isfinite(rate) or not 1.0 <= rate <= 240.0:
+        raise OutputError(f"fps must be between 1 and 240 frames per second, got {fps!r}")
+    # sample_times gives floor(T * rate) + 2 keys at most
+    capped = (MAX_FRAMES - 2) / duration
+    if rate <= capped:
+        return rate, ""
+    return capped, (
+        f"long trajectory: the animation is capped at {MAX_FRAMES} frames, one every "
+        f"{1.0 / capped:.3g} s (instead of {rate:g} per second)"
+    )
+
+
+class _Scene:
+    """The recorded meshcat scene of one animation: robot nodes, their placements per frame."""
+
+    def __init__(self, robot: Robot, geometry: Any, draw_joints: bool) -> None:
+        import pinocchio as pin
+
+        meshcat = _meshcat()
+        self.robot = robot
+        self.recorder = _Recorder()
+        self.vis = meshcat.Visualizer(window=self.recorder)  # records; no server, no subprocess
+        self.viz = _visualizer(robot, self.vis, geometry)
+        self.vis["/Background"].set_property("top_color", list(BACKGROUND))
+        self.vis["/Background"].set_property("bottom_color", list(BACKGROUND))
+        self.vis["/Axes"].set_property("visible", False)
+        model = robot.model
+        self.tip_id = model.getFrameId(robot.tip_frame)
+        self.base_id = model.getFrameId(robot.base_frame)
+        geoms = list(self.viz.visual_model.geometryObjects)
+        self.gids = [self.viz.visual_model.getGeometryId(g.name) for g in geoms]
+        self.nodes = [self.viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in geoms]
+        # without geometry: one marker per moving joint, placed where the joint is
+        self.joints = list(range(1, model.njoints)) if draw_joints else []
+        self.joint_nodes = [
+            f"{JOINT_NODE}/{k}_{model.names[j].replace('/', '_')}"
+            for k, j in enumerate(self.joints)
+        ]
+
+    def place(self, q: FloatArray) -> None:
+        """Forward kinematics of planned joints ``q`` (n_joints,) into the scene's data."""
+        import pinocchio as pin
+
+        model, viz = self.robot.model, self.viz
+        pin.forwardKinematics(model, viz.data, self.robot.full_configuration(q))
+        pin.updateFramePlacements(model, viz.data)
+        pin.updateGeometryPlacements(model, viz.data, viz.visual_model, viz.visual_data)
+
+    def placements(self) -> list[tuple[str, Any]]:
+        """(node, placement) of every animated node at the last `place`."""
+        out = [(node, self.viz.visual_data.oMg[gid])
+               for gid, node in zip(self.gids, self.nodes, strict=True)]
+        out += [(node, self.viz.data.oMi[j])
+                for j, node in zip(self.joints, self.joint_nodes, strict=True)]
+        return out
+
+    def tip(self) -> FloatArray:
+        """Tool position (3,) [m] in the world at the last `place`."""
+        return np.array(self.viz.data.oMf[self.tip_id].translation, dtype=float)
+
+
+def _animate(scene: _Scene, times: FloatArray, q_frames: FloatArray, rate: float
+             ) -> tuple[Any, FloatArray, FloatArray]:
+    """The meshcat animation, the tool path (N, 3) and every animated point (M, 3) [m]."""
+    anim = _meshcat().animation.Animation(default_framerate=rate)
+    tips = np.empty((times.shape[0], 3))
+    extent = []
+    for k, (t, q) in enumerate(zip(times, q_frames, strict=True)):
+        scene.place(q)
+        tips[k] = scene.tip()
+        # frame numbers may be fractional (the key at T): meshcat divides by fps
+        with anim.at_frame(scene.vis, float(t) * rate) as frame:
+            for node, placement in scene.placements():
+                frame[node].set_transform(placement.homogeneous)
+                extent.append(np.array(placement.translation, dtype=float))
+    points = np.array(extent).reshape(-1, 3)
+    return anim, tips, points
+
+
 def build_html(
     robot: Robot,
     trajectory: Trajectory,
@@ -286,81 +390,38 @@ def build_html(
     loop: bool = True,
 ) -> str:
     """The animation page as a string (see :func:`export_html` for the arguments)."""
-    import pinocchio as pin
-
-    meshcat = _meshcat()
-    mg = meshcat.geometry
-    Animation = meshcat.animation.Animation  # noqa: N806
-
-    try:
-        rate = float(fps)
-    except (TypeError, ValueError):
-        raise OutputError(f"fps must be a number, got {fps!r}") from None
-    if not math.isfinite(rate) or not 1.0 <= rate <= 240.0:
-        raise OutputError(f"fps must be between 1 and 240 frames per second, got {fps!r}")
+    mg = _meshcat().geometry
+    rate, frame_note = _frame_rate(fps, float(trajectory.duration))
     via_xyz = _points(via_points_xyz, "via_points_xyz")
     path_xyz = _points(tip_path, "tip_path")
     order = _columns(robot, trajectory)
-    _check_meshes(robot)
+    geometry, geometry_note = _drawn_geometry(robot)
+    _check_meshes(robot, geometry)
 
     samples = trajectory.sample(rate)  # k / fps, plus T: the last key is exactly at T
     q_frames = samples.position[:, order]
-    model = robot.model
-    tip_id = model.getFrameId(robot.tip_frame)
-    base_id = model.getFrameId(robot.base_frame)
-
-    recorder = _Recorder()
-    vis = meshcat.Visualizer(window=recorder)  # records; no server, no subprocess
-    viz = _visualizer(robot, vis)
-    vis["/Background"].set_property("top_color", list(BACKGROUND))
-    vis["/Background"].set_property("bottom_color", list(BACKGROUND))
-    vis["/Axes"].set_property("visible", False)
-
-    geoms = list(viz.visual_model.geometryObjects)
-    gids = [viz.visual_model.getGeometryId(g.name) for g in geoms]
-    nodes = [viz.getViewerNodeName(g, pin.GeometryType.VISUAL) for g in geoms]
-
-    def place(q_full: FloatArray) -> None:
-        pin.forwardKinematics(model, viz.data, q_full)
-        pin.updateFramePlacements(model, viz.data)
-        pin.updateGeometryPlacements(model, viz.data, viz.visual_model, viz.visual_data)
-
+    scene = _Scene(robot, geometry, draw_joints=len(geometry.geometryObjects) == 0)
+    vis = scene.vis
     # first pose (also what shows before the animation starts), base placement
-    place(robot.full_configuration(q_frames[0]))
-    viz.display(robot.full_configuration(q_frames[0]))
-    o_m_base = viz.data.oMf[base_id].copy()
-
-    anim = Animation(default_framerate=rate)
-    tips = np.empty((samples.n_samples, 3))
-    extent = []
-    for k, (t, q) in enumerate(zip(samples.time, q_frames, strict=True)):
-        place(robot.full_configuration(q))
-        tips[k] = viz.data.oMf[tip_id].translation
-        # frame numbers may be fractional (the key at T): meshcat divides by fps
-        with anim.at_frame(vis, float(t) * rate) as frame:
-            for gid, node in zip(gids, nodes, strict=True):
-                placement = viz.visual_data.oMg[gid]
-                frame[node].set_transform(placement.homogeneous)
-                extent.append(placement.translation.copy())
+    scene.place(q_frames[0])
+    scene.viz.display(robot.full_configuration(q_frames[0]))
+    o_m_base = scene.viz.data.oMf[scene.base_id].copy()
+    anim, tips, extent = _animate(scene, samples.time, q_frames, rate)
 
     def to_world(points: FloatArray) -> FloatArray:
-        rotation, translation = o_m_base.rotation, o_m_base.translation
-        return np.asarray(points) @ rotation.T + translation
+        return np.asarray(points) @ o_m_base.rotation.T + o_m_base.translation
 
-    if path_xyz is None:
-        path_world = tips
-    else:
-        path_world = to_world(path_xyz)
+    path_world = tips if path_xyz is None else to_world(path_xyz)
     if via_xyz is None:
-        via_world = []
+        via_rows = []
         for q in np.asarray(trajectory.via_points)[:, order]:
-            place(robot.full_configuration(q))
-            via_world.append(viz.data.oMf[tip_id].translation.copy())
-        via_world_arr = np.array(via_world)
+            scene.place(q)
+            via_rows.append(scene.tip())
+        via_world = np.array(via_rows).reshape(-1, 3)
     else:
-        via_world_arr = to_world(via_xyz)
+        via_world = to_world(via_xyz)
 
-    every = np.vstack([np.array(extent), path_world, via_world_arr, o_m_base.translation[None]])
+    every = np.vstack([extent, path_world, via_world, o_m_base.translation[None]])
     diagonal = float(np.linalg.norm(np.ptp(every, axis=0)))
     radius = min(0.1, max(0.005, 0.0085 * diagonal))  # 3.5 cm for a 4 m scene
     vis["hstraj/tool_path"].set_object(
@@ -369,16 +430,26 @@ def build_html(
             mg.LineBasicMaterial(color=PATH_COLOR, linewidth=2.0),
         )
     )
-    for k, point in enumerate(via_world_arr):
+    for k, point in enumerate(via_world):
         node = vis[f"hstraj/via_points/via_{k}"]
         node.set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=VIA_COLOR))
         node.set_transform(_translation(point))
+    for node in scene.joint_nodes:
+        vis[node].set_object(mg.Sphere(1.5 * radius), mg.MeshLambertMaterial(color=JOINT_COLOR))
     vis.set_animation(anim, play=True, repetitions=math.inf if loop else 1)
-
-    position, target = _camera(every)
     # meshcat's own floor grid is 20 m wide: replace it by one around the scene
     vis["/Grid"].set_property("visible", False)
     vis["hstraj/floor"].set_object(_floor_grid(every))
+    notes = [n for n in (geometry_note, frame_note) if n]
+    return _page(robot, trajectory, scene.recorder, every, title, subtitle, notes)
+
+
+def _page(
+    robot: Robot, trajectory: Trajectory, recorder: _Recorder, every: FloatArray,
+    title: str | None, subtitle: str | None, notes: Sequence[str],
+) -> str:
+    """Fill the page template: recorded commands, camera, texts (HTML-escaped)."""
+    position, target = _camera(every)
     commands = (
         "["
         + ",".join('"' + base64.b64encode(c).decode("ascii") + '"' for c in recorder.commands)
@@ -389,9 +460,11 @@ def build_html(
         title = f"hstraj: {kind} trajectory, T = {trajectory.duration:.3f} s"
     if subtitle is None:
         subtitle = f"robot: {Path(str(robot.source)).name}"
+    note = "".join(f"<small>{html.escape(n, quote=True)}</small><br>" for n in notes)
     return _PAGE.format(
         title=html.escape(str(title), quote=True),
         subtitle=html.escape(str(subtitle), quote=True),
+        note=note,
         duration=float(trajectory.duration),
         viewer_js=_viewer_js(),
         commands=commands,
