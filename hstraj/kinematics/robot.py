@@ -182,6 +182,28 @@ class Robot:
         full[self._continuous_q + 1] = np.sin(angles)
         return full
 
+    def full_configurations(self, q: ArrayLike) -> FloatArray:
+        """Full configurations (N, nq) of planned positions ``q`` (N, n_joints), others neutral."""
+        qs = np.asarray(q, dtype=float)
+        if qs.ndim != 2 or qs.shape[1] != self.n_joints:
+            raise RobotError(f"q must have shape (N, {self.n_joints}), got {qs.shape}")
+        full = np.repeat(self._neutral[None, :], qs.shape[0], axis=0)
+        full[:, self._bounded_q] = qs[:, self._bounded]
+        angles = qs[:, self._continuous]
+        full[:, self._continuous_q] = np.cos(angles)
+        full[:, self._continuous_q + 1] = np.sin(angles)
+        return full
+
+    @property
+    def velocity_indices(self) -> NDArray[np.int_]:
+        """Indices of the planned joints in the model's velocity vector (n_joints,)."""
+        return self._v_idx.copy()
+
+    @property
+    def urdf_text(self) -> str:
+        """The URDF text the model was built from."""
+        return self._urdf_text
+
     def _check_q(self, q: ArrayLike) -> FloatArray:
         arr = np.asarray(q, dtype=float)
         if arr.shape != (self.n_joints,):
