@@ -10,7 +10,7 @@ from hstraj.errors import PlanningError
 from hstraj.kinematics.dynamics import InverseDynamics
 from hstraj.kinematics.payload import Payload
 from hstraj.kinematics.robot import load_robot
-from hstraj.spline.bspline import interpolate
+from hstraj.spline.bspline import interpolate_bspline
 from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.timing.torque import SegmentPolynomials, TorqueLimit, torque_scale
 
@@ -95,7 +95,7 @@ def test_refined_maxima_match_a_dense_and_refined_reference(
     ratios = tl.segment_ratios(_poly(q_via, dt))
     scales = tl.segment_scales(_poly(q_via, dt))
     for b in range(2):
-        spline = interpolate(q_via, dt[b], 5)  # the B-spline form, built independently
+        spline = interpolate_bspline(q_via, dt[b], 5)  # the B-spline form (collocation)
         vt = spline.via_times
 
         def ratio(t: np.ndarray, spline=spline) -> np.ndarray:
