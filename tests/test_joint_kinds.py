@@ -27,6 +27,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import hstraj
+import hstraj.errors
 from hstraj.cli import main
 from hstraj.errors import RobotError
 
@@ -181,20 +182,47 @@ MIMIC = [
 ]
 
 
-@PENDING
 def test_a_mimic_joint_is_not_planned_by_default(tmp_path: Path) -> None:
     robot = hstraj.load_robot(write_robot(tmp_path, MIMIC))
     assert robot.joint_names == ("j0", "j1", "j3")
+    assert robot.joint_kinds == ("revolute", "prismatic", "revolute")
+    # j2 = 1.5 j0 + 0.1 must stay in [-3, 3] at |v| <= 3: j0's own range [-2, 2] and
+    # velocity 2 narrow to [-31/15, 29/15] and 2
+    assert robot.upper[0] == pytest.approx(2.9 / 1.5) and robot.lower[0] == -2.0
+    assert robot.velocity_limit[0] == 2.0
 
 
-@PENDING
+def test_a_mimic_of_a_mimic_follows_the_first_master(tmp_path: Path) -> None:
+    joints = [J("m0"), J("m1", mimic=("m0", 2.0, 0.5)), J("m2", mimic=("m1", -1.0, 0.25))]
+    robot = hstraj.load_robot(write_robot(tmp_path, joints), tip_frame="tool")
+    assert robot.joint_names == ("m0",)
+    assert robot.mimic_joints["m2"].master == "m0"
+    q = 0.3
+    values = {"m0": q, "m1": 2.0 * q + 0.5, "m2": -(2.0 * q + 0.5) + 0.25}
+    np.testing.assert_allclose(robot.tip_pose([q])[:3, 3], _chain_tip(joints, values),
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("mimic", "words"),
+    [('<mimic joint="nope"/>', "not a joint"), ('<mimic multiplier="2"/>', "without joint="),
+     ('<mimic joint="j0" multiplier="fast"/>', "not a number")],
+)
+def test_a_broken_mimic_is_refused(mimic: str, words: str, tmp_path: Path) -> None:
+    text = chain_urdf([J("j0"), J("j1")]).replace("</joint>", mimic + "</joint>", 2)
+    text = text.replace(mimic + "</joint>", "</joint>", 1)  # on j1 only
+    path = tmp_path / "r.urdf"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(RobotError, match=words):
+        hstraj.load_robot(path)
+
+
 @pytest.mark.parametrize("names", [["j0", "j1", "j2", "j3"], ["j2"], ["j2", "j0"]])
 def test_naming_a_mimic_joint_is_refused_api(names: list[str], tmp_path: Path) -> None:
     with pytest.raises(RobotError, match=r"joint 'j2' mimics 'j0'.*remove it from joint_names"):
         hstraj.load_robot(write_robot(tmp_path, MIMIC), joint_names=names)
 
 
-@PENDING
 def test_naming_a_mimic_joint_is_refused_cli(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -228,7 +256,6 @@ def _chain_tip(joints: list[J], values: dict[str, float]) -> np.ndarray:
     return pos + rot @ np.array([0.1, 0.0, LINK])
 
 
-@PENDING
 @pytest.mark.parametrize("q", [[0.0, 0.0, 0.0], [0.7, 0.2, -0.4], [-1.9, 0.39, 1.3]])
 def test_a_mimic_joint_follows_its_master(q: list[float], tmp_path: Path) -> None:
     robot = hstraj.load_robot(write_robot(tmp_path, MIMIC))
@@ -245,7 +272,6 @@ def test_a_mimic_joint_follows_its_master(q: list[float], tmp_path: Path) -> Non
         np.testing.assert_allclose(rot @ jac[:3, k], fd / (2 * h), atol=1e-7)
 
 
-@PENDING
 def test_a_mimic_robot_plans_through_the_cli(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -353,7 +379,6 @@ SPIN = [J("spin", "continuous", velocity=3.0)]
     [(0.0, [0.0, 100.0, 200.0, 300.0, 359.0]), (0.0, [0.0, -170.0, 170.0]),
      (720.0, [10.0, 350.0]), (0.0, [179.0, -179.0, 179.0])],
 )
-@PENDING
 def test_ik_takes_the_nearest_equivalent_angle(
     seed_deg: float, targets_deg: list[float], tmp_path: Path
 ) -> None:
@@ -365,6 +390,30 @@ def test_ik_takes_the_nearest_equivalent_angle(
         assert abs(q - previous) <= math.pi + 1e-9, np.degrees(ik.q[:, 0])
         assert abs(math.remainder(q - math.radians(target), 2 * math.pi)) < 1e-8
         previous = q
+
+
+ARM3 = [J("c0", "continuous"), J("r1", "revolute", -2.5, 2.5), J("c2", "continuous")]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_ik_of_an_arm_with_continuous_joints_takes_the_nearest_turn(
+    seed: int, tmp_path: Path
+) -> None:
+    robot = hstraj.load_robot(write_robot(tmp_path, ARM3), tip_frame="tool")
+    rng = np.random.default_rng(seed)
+    for _ in range(8):
+        qs = np.cumsum(rng.uniform(-2.5, 2.5, (4, 3)), axis=0)
+        qs[:, 1] = np.clip(qs[:, 1], -2.4, 2.4)
+        poses = np.stack([robot.tip_pose(q) for q in qs])
+        try:
+            ik = hstraj.solve_ik(robot, poses, np.zeros(3))
+        except hstraj.errors.IKError:
+            continue  # the solver stalled: not this test's subject
+        previous = np.zeros(3)
+        for q, pose in zip(ik.q, poses, strict=True):
+            assert np.all(np.abs(q - previous)[[0, 2]] <= math.pi + 1e-9), np.degrees(ik.q)
+            np.testing.assert_allclose(robot.tip_pose(q), pose, atol=1e-8)
+            previous = q
 
 
 def test_joint_space_continuous_values_stay_literal(tmp_path: Path) -> None:

@@ -158,9 +158,15 @@ def test_panda_arm_subset_keeps_fingers_neutral() -> None:
     )
 
 
-def test_panda_default_plans_every_1dof_joint() -> None:
+def test_panda_default_plans_every_1dof_joint_but_the_mimic_finger() -> None:
     robot = load_robot("example-robot-data:panda")
-    assert robot.n_joints == 9 and robot.joint_names[-1] == "panda_finger_joint2"
+    # panda_finger_joint2 <mimic>s panda_finger_joint1 (issue 13): it follows, not planned
+    assert robot.n_joints == 8 and robot.joint_names[-1] == "panda_finger_joint1"
+    assert robot.mimic_joints["panda_finger_joint2"].master == "panda_finger_joint1"
+    q = np.zeros(8)
+    q[7] = 0.03
+    full = robot.full_configuration(q)
+    assert full[7] == full[8] == 0.03
 
 
 def test_unknown_example_robot_data_name_lists_the_names() -> None:

@@ -279,6 +279,8 @@ def solve_ik(
     iterations = np.empty(n_via, dtype=int)
     crossed = np.zeros(n_via, dtype=bool)
     previous = q_seed
+    continuous = np.array([k == "continuous" for k in getattr(robot, "joint_kinds", ())],
+                          dtype=bool).reshape(-1)
     for i, pose in enumerate(targets):
         target = pin.SE3(pose[:3, :3], pose[:3, 3])
         point = solver.solve(target, previous, tol, int(max_iterations))
@@ -289,10 +291,11 @@ def solve_ik(
                 position_error=point.position_error,
                 orientation_error=point.orientation_error,
             )
-        q_out[i], pos_err[i], rot_err[i] = point.q, point.position_error, point.orientation_error
+        q = _nearest_turn(point.q, previous, continuous)
+        q_out[i], pos_err[i], rot_err[i] = q, point.position_error, point.orientation_error
         iterations[i] = point.iterations
-        crossed[i] = i > 0 and solver.crosses_singularity(previous, point.q)
-        previous = point.q
+        crossed[i] = i > 0 and solver.crosses_singularity(previous, q)
+        previous = q
     for arr in (q_out, pos_err, rot_err, iterations, crossed):
         arr.setflags(write=False)
     return IKResult(
@@ -303,6 +306,23 @@ def solve_ik(
         wall_time=time.perf_counter() - start_time,
         singularity_crossed=crossed,
     )
+
+
+def _nearest_turn(q: FloatArray, previous: FloatArray, continuous: NDArray[np.bool_]
+                  ) -> FloatArray:
+    """``q`` with each continuous joint moved by whole turns to within pi of ``previous``.
+
+    The solver may land a continuous joint any number of turns away (its range is
+    unbounded); the pose is the same, and the nearest equivalent angle is the one that
+    does not make the planned motion go the long way round.
+    """
+    if continuous.shape != q.shape or not continuous.any():
+        return q
+    out = q.copy()
+    delta = out[continuous] - previous[continuous]
+    out[continuous] = previous[continuous] + (np.remainder(delta + math.pi, 2.0 * math.pi)
+                                              - math.pi)
+    return out
 
 
 def _failure_message(robot: Robot, index: int, point: _Point) -> str:

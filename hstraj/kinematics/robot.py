@@ -22,6 +22,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
+from hstraj.kinematics.mimic import Mimic, Mimics, mimic_table
 from hstraj.kinematics.urdf import ERD_PREFIX, _checked_urdf, _erd_urdf
 
 FloatArray = NDArray[np.float64]
@@ -73,7 +74,9 @@ class Robot:
     Build one with `load_robot`. The full model keeps every joint; the planned joints are a
     subset (in the order given), the others stay at their neutral value. Continuous joints
     (URDF ``continuous``: Pinocchio stores cos and sin) are planned by their angle and have
-    infinite position limits.
+    infinite position limits. Mimic joints (URDF ``<mimic>``, see `hstraj.kinematics.mimic`)
+    are never planned: they follow their master in every evaluation, and their limits are
+    folded into their master's ``lower``/``upper``/``velocity_limit``.
 
     Attributes:
         model: the full ``pin.Model``.
@@ -82,10 +85,12 @@ class Robot:
         n_joints: number of planned joints.
         base_frame: name of the frame poses are expressed in.
         tip_frame: name of the frame whose pose is planned (the tool).
+        joint_kinds: "revolute", "prismatic" or "continuous" per planned joint (n_joints,).
         lower, upper: position limits of the planned joints (n_joints,) [rad] or [m]
-            (``-inf``/``inf`` for continuous joints).
+            (``-inf``/``inf`` for continuous joints), narrowed where a mimic joint follows.
         velocity_limit: URDF velocity limits of the planned joints (n_joints,) [rad/s] or
-            [m/s] (``inf`` where the URDF gives none).
+            [m/s] (``inf`` where the URDF gives none), narrowed where a mimic joint follows.
+        mimic_joints: ``{name: Mimic}`` of the model's mimic joints.
         source: what was loaded (a path or ``example-robot-data:NAME``).
         urdf_path: the URDF file.
         package_dirs: folders meshes are searched in (the URDF's folder first).
@@ -103,6 +108,7 @@ class Robot:
         urdf_path: Path,
         package_dirs: Sequence[Path],
         has_collision: bool,
+        mimics: dict[str, Mimic] | None = None,
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -120,6 +126,10 @@ class Robot:
         self._base_fixed = model.frames[self._base_id].parentJoint == 0
         joints = [model.joints[model.getJointId(name)] for name in self.joint_names]
         kinds = [_joint_kind(j) for j in joints]
+        self.joint_kinds: tuple[str, ...] = tuple(
+            "continuous" if kind == "continuous" else _bounded_kind(j)
+            for j, kind in zip(joints, kinds, strict=True)
+        )
         self._v_idx = np.array([j.idx_v for j in joints], dtype=int)
         bounded = [k for k, kind in enumerate(kinds) if kind == "bounded"]
         continuous = [k for k, kind in enumerate(kinds) if kind == "continuous"]
@@ -132,13 +142,16 @@ class Robot:
         lower[self._bounded] = model.lowerPositionLimit[self._bounded_q]
         upper[self._bounded] = model.upperPositionLimit[self._bounded_q]
         velocity = np.asarray(model.velocityLimit, dtype=float)[self._v_idx].copy()
+        self._neutral = pin.neutral(model)
+        self._neutral.setflags(write=False)
+        self.mimic_joints: dict[str, Mimic] = dict(mimics or {})
+        self._mimics = Mimics(model, self.mimic_joints, self.joint_names, self._neutral)
+        self._mimics.master_limits(model, lower, upper, velocity)
         for arr in (lower, upper, velocity):
             arr.setflags(write=False)
         self.lower: FloatArray = lower
         self.upper: FloatArray = upper
         self.velocity_limit: FloatArray = velocity
-        self._neutral = pin.neutral(model)
-        self._neutral.setflags(write=False)
 
     def __repr__(self) -> str:
         return (
@@ -180,6 +193,7 @@ class Robot:
         angles = q[self._continuous]
         full[self._continuous_q] = np.cos(angles)
         full[self._continuous_q + 1] = np.sin(angles)
+        self._mimics.apply(full, q)
         return full
 
     def full_configurations(self, q: ArrayLike) -> FloatArray:
@@ -254,11 +268,17 @@ class Robot:
         qf = self.full_configuration(q)
         pin.computeJointJacobians(self.model, self.data, qf)  # forward kinematics included
         b_m_t = self._relative()
-        jac = pin.getFrameJacobian(self.model, self.data, self._tip_id, pin.LOCAL)
+        nv = self.model.nv  # eigenpy hands a (6, 1) matrix back as (6,): reshape
+        jac = np.reshape(pin.getFrameJacobian(self.model, self.data, self._tip_id, pin.LOCAL),
+                         (6, nv))
         if not self._base_fixed:  # the base moves too: subtract its motion, seen from the tip
-            jac_base = pin.getFrameJacobian(self.model, self.data, self._base_id, pin.LOCAL)
+            jac_base = np.reshape(
+                pin.getFrameJacobian(self.model, self.data, self._base_id, pin.LOCAL), (6, nv)
+            )
             jac = jac - b_m_t.inverse().toActionMatrix() @ jac_base
-        return b_m_t.homogeneous, jac[:, self._v_idx]
+        planned = jac[:, self._v_idx]
+        self._mimics.fold_jacobian(jac, planned)
+        return b_m_t.homogeneous, planned
 
 
 def _frame_names(model: Any) -> list[str]:
@@ -287,11 +307,23 @@ def _build_model(text: str, urdf_path: Path) -> Any:
     return model
 
 
-def _planned_joints(model: Any, joint_names: Sequence[str] | None, urdf_path: Path) -> list[str]:
-    """Check the requested joints (default: every 1-DoF joint, in model order)."""
+def _bounded_kind(joint: Any) -> str:
+    """'prismatic' or 'revolute' for a 1-coordinate joint (from Pinocchio's joint type)."""
+    short = joint.shortname()
+    prismatic = "Prismatic" in short or short in ("JointModelPX", "JointModelPY", "JointModelPZ")
+    return "prismatic" if prismatic else "revolute"
+
+
+def _planned_joints(
+    model: Any, joint_names: Sequence[str] | None, urdf_path: Path,
+    mimics: dict[str, Mimic] | None = None,
+) -> list[str]:
+    """Check the requested joints (default: every 1-DoF joint that is not a mimic)."""
     all_joints = list(model.names)[1:]  # [0] is 'universe'
+    mimics = mimics or {}
     if joint_names is None:
-        names = [n for n in all_joints if _joint_kind(model.joints[model.getJointId(n)])]
+        names = [n for n in all_joints
+                 if _joint_kind(model.joints[model.getJointId(n)]) and n not in mimics]
         if not names:
             raise RobotError(f"{urdf_path}: the robot has no 1-DoF joint to plan")
     else:
@@ -306,6 +338,13 @@ def _planned_joints(model: Any, joint_names: Sequence[str] | None, urdf_path: Pa
                 if name in fixed:
                     raise RobotError(f"joint '{name}' is fixed; only moving joints can be planned")
                 raise JointNotFound(name, all_joints)
+            if name in mimics:
+                m = mimics[name]
+                raise RobotError(
+                    f"joint '{name}' mimics '{m.master}' (q = {m.multiplier:g} * q_{m.master} "
+                    f"+ {m.offset:g}) and follows it; it cannot be planned on its own: remove "
+                    "it from joint_names"
+                )
             joint = model.joints[model.getJointId(name)]
             if _joint_kind(joint) is None:
                 raise RobotError(
@@ -375,8 +414,9 @@ def load_robot(
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise RobotError(f"{urdf_path}: not UTF-8 text; save the URDF as UTF-8") from None
+    mimics = mimic_table(root, str(urdf_path))  # before urdfdom, whose messages are vaguer
     model = _build_model(text, urdf_path)
-    names = _planned_joints(model, joint_names, urdf_path)
+    names = _planned_joints(model, joint_names, urdf_path, mimics)
     frames = _frame_names(model)
     if base_frame is None:
         links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
@@ -397,4 +437,5 @@ def load_robot(
         urdf_path=urdf_path,
         package_dirs=roots,
         has_collision=has_collision,
+        mimics=mimics,
     )
