@@ -3,11 +3,12 @@
 - `load_case_data`: the case, its limits and its joint via points, with the robot loaded and
   the inverse kinematics solved once (through `hstraj.planner.case_joint_via_points` and
   `case_limits`, as `hstraj.plan` does).
-- `exact_check`: the final verdict on a timing, made on a spline built afresh by
-  `hstraj.spline.piecewise.interpolate` (peaks / limits <= 1 + 1e-9, position range).
+- `exact_check`: the final verdict on a timing, `hstraj.timing.verdict.check_timing` on a
+  spline built afresh (peaks / limits <= 1 + 1e-9, position range), as the planner's.
 - `RecordingProblem`: a `TimingProblem` that stamps (evaluations, wall time, CPU time) each
   time the best feasible total time improves; every optimizer of a comparison evaluates
-  through one, so that time-to-target is measured the same way for all.
+  through one (hstraj's own methods through `hstraj.solve`), so that time-to-target is
+  measured the same way for all.
 - `machine_info`, `write_json`, `markdown_table`, `run_tasks`, `evaluation_cost`.
 
 Units: radians and seconds, as in the library.
@@ -21,14 +22,12 @@ import os
 import platform
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from typing import Any
-from unittest import mock
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -36,9 +35,9 @@ from numpy.typing import ArrayLike, NDArray
 import hstraj.planner
 from hstraj.errors import CaseError, HstrajError, SplineError
 from hstraj.io.case import Case, bundled_case_path, load_case
-from hstraj.spline.piecewise import interpolate
 from hstraj.timing.limits import Limits
-from hstraj.timing.problem import RATIO_TOL, SCALE_MARGIN, TimingProblem
+from hstraj.timing.problem import RATIO_TOL, TimingProblem
+from hstraj.timing.verdict import check_timing
 
 FloatArray = NDArray[np.float64]
 
@@ -116,7 +115,10 @@ def load_case_data(path: str | Path | None = None) -> CaseData:
 
 
 def exact_check(q_via: ArrayLike, dt: ArrayLike, degree: int, limits: Limits) -> dict[str, Any]:
-    """Exact verdict on a rest-to-rest timing, on a spline rebuilt by `interpolate`.
+    """Exact verdict on a rest-to-rest timing: `hstraj.timing.verdict.check_timing`.
+
+    The spline is built afresh (B-spline and Hermite forms, the worse of each counts), as the
+    planner's own final check does.
 
     Args:
         q_via: joint via points (n_via, n_joints) [rad].
@@ -125,10 +127,9 @@ def exact_check(q_via: ArrayLike, dt: ArrayLike, degree: int, limits: Limits) ->
         limits: the limits to meet.
 
     Returns:
-        JSON-ready dict: total_time [s], max_ratio (largest peak / limit), ratio (largest
-        velocity, acceleration, jerk ratio), position_ok, feasible (max_ratio <= 1 + 1e-9 and
-        the position range within the joint range), error (why the spline could not be built,
-        else None).
+        JSON-ready dict: total_time [s], max_ratio (largest peak / limit of the time-scalable
+        constraints), ratio (their largest ratio, per constraint), position_ok, feasible
+        (the verdict), error (why the spline could not be built, else None).
     """
     dt = np.asarray(dt, dtype=float)
     out: dict[str, Any] = {
@@ -141,19 +142,15 @@ def exact_check(q_via: ArrayLike, dt: ArrayLike, degree: int, limits: Limits) ->
         "error": None,
     }
     try:
-        peaks = interpolate(q_via, dt, degree).peaks()
+        check = check_timing(q_via, dt, degree, limits)
     except SplineError as exc:
         out["error"] = str(exc)
         return out
-    ratios = peaks.ratios(limits)
-    worst = {k: float(np.max(v)) for k, v in ratios.items()}
-    lo, hi = limits.position_lower, limits.position_upper
-    lo_ok = lo is None or bool(np.all(peaks.position_min >= lo))
-    hi_ok = hi is None or bool(np.all(peaks.position_max <= hi))
+    worst = {k: float(np.max(v)) for k, v in check.ratios.items() if k != "position"}
     out["ratio"] = worst
     out["max_ratio"] = max(worst.values())
-    out["position_ok"] = lo_ok and hi_ok
-    out["feasible"] = bool(out["max_ratio"] <= 1.0 + FEASIBILITY_TOL and lo_ok and hi_ok)
+    out["position_ok"] = "position" not in check.violated
+    out["feasible"] = check.feasible
     return out
 
 
@@ -165,12 +162,12 @@ def exact_check(q_via: ArrayLike, dt: ArrayLike, degree: int, limits: Limits) ->
 class RecordingProblem(TimingProblem):
     """A `TimingProblem` that records the best feasible total time at every evaluation.
 
-    Every candidate evaluated through `evaluate` (objective, objective_batch, feasible,
-    to_intervals), `segment_ratios` or `constraints` counts once, as in
+    It is its own `TimingProblem.observer`: every candidate the problem evaluates
+    (objective, feasible, to_intervals, segment_ratios, constraints) counts once, as in
     `TimingProblem.evaluations` (compare the two to see that nothing went around); each time
     the best feasible total time improves, (evaluations, wall time, CPU time, best) is
     appended to the trace. The clocks start when the problem is built, so set-up spent by an
-    optimizer after that counts against it.
+    optimizer after that counts against it. Give it to `hstraj.solve` like any problem.
 
     Args:
         *args, **kwargs: as `TimingProblem`.
@@ -187,8 +184,9 @@ class RecordingProblem(TimingProblem):
         self.trace: list[tuple[int, float, float, float]] = []
         self.hit: tuple[int, float, float] | None = None  # (evaluations, wall, cpu)
         super().__init__(*args, **kwargs)
+        self.observer = self._note
 
-    def _note(self, total_time: FloatArray, feasible: NDArray[np.bool_], dt: FloatArray) -> None:
+    def _note(self, dt: FloatArray, total_time: FloatArray, feasible: NDArray[np.bool_]) -> None:
         self.recorded += int(total_time.shape[0])
         t = np.where(feasible & np.isfinite(total_time), total_time, np.inf)
         i = int(np.argmin(t))
@@ -200,32 +198,6 @@ class RecordingProblem(TimingProblem):
             self.trace.append((self.recorded, wall, cpu, self.best_time))
             if self.hit is None and self.best_time <= self.target:
                 self.hit = (self.recorded, wall, cpu)
-
-    def evaluate(self, x: ArrayLike) -> Any:
-        ev = super().evaluate(x)
-        self._note(ev.total_time, ev.feasible, ev.dt)
-        return ev
-
-    def segment_ratios(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        r, excess = super().segment_ratios(dt)
-        d = np.atleast_2d(np.asarray(dt, dtype=float))
-        worst = r.max(axis=1)
-        if self.boundary is None or self.boundary.is_rest:
-            # Rest to rest: stretching by s* = max_i r_i makes any candidate feasible with
-            # its tightest limit touching (the "scaled" reading, as `evaluate` gives it).
-            s = np.where(worst > 0, worst, 1.0) * (1.0 + SCALE_MARGIN)
-            self._note(d.sum(axis=1) * s, excess <= 0.0, d * s[:, None])
-        else:
-            self._note(d.sum(axis=1), (worst <= 1.0 + FEASIBILITY_TOL) & (excess <= 0.0), d)
-        return r, excess
-
-    def constraints(self, dt: ArrayLike) -> FloatArray:
-        g = super().constraints(dt)
-        n = self.limits.n_joints
-        ok = bool(g[: 3 * n].min() >= -FEASIBILITY_TOL and g[3 * n :].min() >= 0.0)
-        d = np.asarray(dt, dtype=float)[None, :]
-        self._note(d.sum(axis=1), np.array([ok]), d)
-        return g
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready record: evaluations, best feasible T, time to target, the trace."""
@@ -244,29 +216,6 @@ class RecordingProblem(TimingProblem):
                 "best": [b for _, _, _, b in self.trace],
             },
         }
-
-
-@contextmanager
-def recording_planner(target: float | None) -> Iterator[list[RecordingProblem]]:
-    """Make `hstraj.planner.plan_joints` build its problem as a `RecordingProblem`.
-
-    The planner offers no hook for the problem it builds, so its module's `TimingProblem`
-    name is patched for the duration of the block; the planner code itself runs unchanged.
-
-    Yields:
-        The list that receives every problem the planner builds meanwhile (empty if the
-        planner built none through that name: then the caller must fall back on the
-        optimizer's own history).
-    """
-    made: list[RecordingProblem] = []
-
-    class _Recording(RecordingProblem):
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            super().__init__(*args, target=target, **kwargs)
-            made.append(self)
-
-    with mock.patch.object(hstraj.planner, "TimingProblem", _Recording):
-        yield made
 
 
 def history_to_target(history: Any, target: float) -> tuple[int, float] | None:
@@ -291,7 +240,7 @@ def evaluation_cost(
         problem.objective(row)
     single = (time.perf_counter() - start) / singles
     start = time.perf_counter()
-    problem.objective_batch(x[:batch])
+    problem.objective(x[:batch])
     batched = (time.perf_counter() - start) / batch
     return {"single": single, "batched": batched, "batch_size": float(batch)}
 

@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import minimize
 
+import hstraj
 import hstraj.planner as planner
 from hstraj.optimize.harmony import HarmonyOptions
 from hstraj.spline.piecewise import interpolate
@@ -103,17 +104,11 @@ class _Budget(Exception):
 
 def _run_hstraj(task: dict[str, Any]) -> tuple[FloatArray, dict[str, Any], dict[str, Any]]:
     method = task["peer"]
-    with C.recording_planner(task["target"]) as made:
-        res = planner.plan_joints(
-            task["q_via"],
-            task["limits"],
-            spline=task["spline"],
-            method=method,
-            seed=task["seed"],
-            limit_mode=planner.DEFAULT_LIMIT_MODE,
-            max_evals=task["budget"],
-            case_name=task["case_name"],
-        )
+    prob = C.RecordingProblem(
+        task["q_via"], task["limits"], C.SPLINES[task["spline"]],
+        limit_mode=planner.DEFAULT_LIMIT_MODE, target=task["target"],
+    )
+    res = hstraj.solve(prob, method, seed=task["seed"], max_evals=task["budget"])
     hist = C.history_to_target(res.history, task["target"])
     extra = {
         "limit_mode": res.limit_mode,
@@ -122,22 +117,9 @@ def _run_hstraj(task: dict[str, Any]) -> tuple[FloatArray, dict[str, Any], dict[
         "planner_evaluations": res.evaluations,
         "history_evals_to_target": None if hist is None else hist[0],
         "history_wall_to_target": None if hist is None else hist[1],
+        "timing_source": "recording problem",
     }
-    if made:
-        rec = made[0].summary()
-        extra["timing_source"] = "recording problem"
-    else:  # the planner built its problem elsewhere: fall back on the optimizer's history
-        rec = {
-            "evaluations": res.evaluations,
-            "best_feasible_time": res.total_time if res.feasible else None,
-            "target": task["target"],
-            "evals_to_target": extra["history_evals_to_target"],
-            "wall_to_target": extra["history_wall_to_target"],
-            "cpu_to_target": None,
-            "trace": None,
-        }
-        extra["timing_source"] = "optimizer history"
-    return np.asarray(res.intervals, dtype=float), rec, extra
+    return np.asarray(res.intervals, dtype=float), prob.summary(), extra
 
 
 def _run_slsqp(task: dict[str, Any]) -> tuple[FloatArray, dict[str, Any], dict[str, Any]]:

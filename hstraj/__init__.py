@@ -17,27 +17,65 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from hstraj._version import __version__
-from hstraj.errors import HstrajError
+from hstraj.errors import (
+    CaseError,
+    FrameNotFound,
+    HstrajError,
+    IKError,
+    JointNotFound,
+    LimitError,
+    OutputError,
+    PlanningError,
+    RobotError,
+    SplineError,
+)
 from hstraj.io.case import Case, bundled_case_path, bundled_robot_path, load_case
+from hstraj.timing.constraints import (
+    AccelerationLimit,
+    Constraint,
+    JerkLimit,
+    PositionRange,
+    SegmentBatch,
+    VelocityLimit,
+)
 from hstraj.timing.limits import Boundary, Limits
 
 if TYPE_CHECKING:
     from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
     from hstraj.kinematics.robot import Robot, load_robot
-    from hstraj.planner import PlanResult, plan, plan_joints
+    from hstraj.methods import solve
+    from hstraj.planner import plan, plan_joints
+    from hstraj.result import PlanResult
     from hstraj.spline.piecewise import interpolate
+    from hstraj.timing.problem import TimingProblem
     from hstraj.trajectory import Trajectory
     from hstraj.viz.animation import export_html
     from hstraj.viz.plotting import plot_profiles
 
 __all__ = [
+    "AccelerationLimit",
     "Boundary",
     "Case",
+    "CaseError",
+    "Constraint",
+    "FrameNotFound",
     "HstrajError",
+    "IKError",
+    "JerkLimit",
+    "JointNotFound",
+    "LimitError",
     "Limits",
+    "OutputError",
     "PlanResult",
+    "PlanningError",
+    "PositionRange",
     "Robot",
+    "RobotError",
+    "SegmentBatch",
+    "SplineError",
+    "TimingProblem",
     "Trajectory",
+    "VelocityLimit",
     "__version__",
     "bundled_case_path",
     "bundled_robot_path",
@@ -49,6 +87,7 @@ __all__ = [
     "plan_joints",
     "plot_profiles",
     "pose_from_xyz_rpy",
+    "solve",
     "solve_ik",
 ]
 
@@ -57,7 +96,9 @@ _LAZY = {
     "solve_ik": "hstraj.kinematics.ik",
     "pose_from_xyz_rpy": "hstraj.kinematics.ik",
     "plan_joints": "hstraj.planner",
-    "PlanResult": "hstraj.planner",
+    "PlanResult": "hstraj.result",
+    "solve": "hstraj.methods",
+    "TimingProblem": "hstraj.timing.problem",
     "plan": "hstraj.planner",
     "plot_profiles": "hstraj.viz.plotting",
     "Robot": "hstraj.kinematics.robot",

@@ -82,6 +82,10 @@ class SplineError(HstrajError, ValueError):
     """A spline cannot be built from the given data (bad shapes, ill-conditioned system)."""
 
 
+class LimitError(HstrajError, ValueError):
+    """Limits or constraints built from code with bad values (shape, sign, NaN, order)."""
+
+
 class PlanningError(HstrajError):
     """Planning was asked with options that cannot work (unknown method, bad budget, ...)."""
 

@@ -72,7 +72,7 @@ def test_recording_problem_matches_brute_force(bench, data, rng) -> None:
     rec = C.RecordingProblem(data.q_via, data.limits, 3, limit_mode="penalty", target=target)
     for row in x[:30]:
         rec.objective(row)
-    rec.objective_batch(x[30:])
+    rec.objective(x[30:])
     assert rec.recorded == 60
     assert rec.best_time == float(feasible_t.min())
     first = int(np.flatnonzero(feasible_t <= target)[0])

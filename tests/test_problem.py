@@ -7,6 +7,7 @@ import pytest
 from scipy.interpolate import make_interp_spline
 
 from hstraj.errors import PlanningError
+from hstraj.spline.peaks import time_scale
 from hstraj.timing.limits import Boundary, Limits
 from hstraj.timing.problem import TimingProblem, eq14_lower_bounds
 
@@ -58,8 +59,8 @@ def test_scaled_candidates_touch_their_limits(degree: int, rng: np.random.Genera
 def test_penalty_ranks_every_infeasible_below_every_feasible(rng: np.random.Generator) -> None:
     problem = TimingProblem(_path(rng), _limits(), 5, limit_mode="penalty")
     x = rng.uniform(problem.lower, problem.upper, (200, problem.n_vars))
-    ev = problem.raw(x)
-    f = problem.objective_batch(x)
+    ev = problem.evaluate(x, scaled=False)
+    f = problem.objective(x)
     assert ev.feasible.any() and (~ev.feasible).any()
     assert f[~ev.feasible].min() > f[ev.feasible].max()
     np.testing.assert_allclose(f[ev.feasible], x[ev.feasible].sum(axis=1))
@@ -76,7 +77,9 @@ def test_segment_ratios_give_the_time_scale(rng: np.random.Generator) -> None:
     problem = TimingProblem(_path(rng), _limits(), 5)
     x = rng.uniform(0.5, 2.0, (4, problem.n_vars))
     r, _ = problem.segment_ratios(x)
-    np.testing.assert_allclose(r.max(axis=1), problem.scale_factors(x), rtol=1e-12)
+    # s* from the whole-trajectory peaks (spline.peaks.time_scale), a separate route
+    s = time_scale(problem.evaluator.peaks_batch(x), _limits())
+    np.testing.assert_allclose(r.max(axis=1), s, rtol=1e-12)
 
 
 def test_default_upper_bounds_hold_feasible_timings(rng: np.random.Generator) -> None:

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
 
@@ -38,3 +40,15 @@ def test_python_example_runs(tmp_path: Path) -> None:
     assert "feasible" in proc.stdout
     for name in re.findall(r'"([\w.]+\.(?:html|csv))"', example):
         assert (tmp_path / name).stat().st_size > 1000
+
+
+def test_user_constraint_example_runs(tmp_path: Path) -> None:
+    example = next(b for b in _blocks("python") if "hstraj.Constraint" in b)
+    (tmp_path / "constraint.py").write_text(example)
+    proc = subprocess.run([sys.executable, "constraint.py"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    first, second = proc.stdout.splitlines()[:2]
+    fast, slow = (float(x) for x in re.findall(r"(\d+\.\d+) s", first))
+    assert slow > fast * 1.01 and "feasible: True" in first  # the tool-speed limit binds
+    assert float(re.findall(r"\[([\d.]+)\]", second)[0]) == pytest.approx(1.0, abs=1e-6)

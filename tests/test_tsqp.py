@@ -33,7 +33,7 @@ def test_reaches_the_best_known_optimum(case, degree: int, key: str) -> None:
     # The reference comes from an independent many-start local search (6 digits).
     assert abs(res.fun - ref) <= 2e-5 * ref
     np.testing.assert_allclose(res.x, c.reference[f"{key}_intervals"], atol=2e-3)
-    assert problem.raw(res.x[None, :]).feasible[0]
+    assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
 
 
 def _random_problem(rng: np.random.Generator, n_via: int, n: int) -> TimingProblem:
@@ -55,14 +55,14 @@ def test_matches_a_many_start_reference(rng: np.random.Generator) -> None:
             if problem.constraints(r.x).min() >= -1e-9:
                 best = min(best, r.x.sum())
         assert res.fun <= best * (1 + 1e-4)
-        assert problem.raw(res.x[None, :]).feasible[0]
+        assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
 
 
 def test_result_is_always_feasible_and_above_eq14(rng: np.random.Generator) -> None:
     for n_via in (2, 3, 10, 40):
         problem = _random_problem(rng, n_via, 3)
         res = time_scaled_sqp(problem, max_evals=3000)
-        assert problem.raw(res.x[None, :]).feasible[0]
+        assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
         assert res.fun >= problem.lower.sum()
         assert res.nfev <= 3000
 
@@ -84,10 +84,10 @@ def test_budget_stop_below_and_callback(case) -> None:
 def test_saturate_improves_on_the_scaled_start(case) -> None:
     _, q, lim = case
     problem = TimingProblem(q, lim, 5)
-    start = problem.lower * problem.scale_factors(problem.lower[None, :])[0]
+    start = problem.lower * problem.segment_ratios(problem.lower[None, :])[0].max()
     sat = saturate(lambda x: problem.segment_ratios(x)[0], problem.lower)
     assert sat.sum() <= start.sum() * (1 + 1e-12)
-    assert problem.raw(sat[None, :] * (1 + 1e-9)).feasible[0]
+    assert problem.evaluate(sat[None, :] * (1 + 1e-9), scaled=False).feasible[0]
 
 
 def test_refuses_moving_boundaries(case) -> None:
@@ -117,7 +117,7 @@ def test_cache_overflow_between_a_batch_and_its_use(
     problem = _ur5_like_walk(rng, 12, degree)
     res = time_scaled_sqp(problem, max_evals=3000)
     assert res.success
-    assert problem.raw(res.x[None, :]).feasible[0]
+    assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
     assert res.fun == pytest.approx(res.x.sum())
 
 
@@ -128,4 +128,4 @@ def test_long_random_path_with_the_default_cache(rng: np.random.Generator, degre
     res = time_scaled_sqp(problem, max_evals=9000)
     assert res.success
     assert res.nfev > 4096  # the cache overflowed at least once on the way
-    assert problem.raw(res.x[None, :]).feasible[0]
+    assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]

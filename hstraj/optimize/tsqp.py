@@ -23,8 +23,10 @@ harmony search with it (``polish=True``) for a global search with an exact finis
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -35,6 +37,29 @@ from hstraj.optimize.base import History, Status
 from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
 
 FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TSQPOptions:
+    """Parameters of the time-scaled SQP run (the ``method="tsqp"`` options of `hstraj.solve`).
+
+    Attributes:
+        max_iter: SLSQP iteration limit.
+        ftol: SLSQP's tolerance on the objective.
+    """
+
+    max_iter: int = 200
+    ftol: float = 1e-12
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or (
+            self.max_iter < 1
+        ):
+            raise PlanningError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        if isinstance(self.ftol, bool) or not isinstance(self.ftol, (int, float)) or not (
+            math.isfinite(self.ftol) and self.ftol > 0
+        ):
+            raise PlanningError(f"ftol must be a finite number > 0, got {self.ftol!r}")
 
 
 class _Budget(Exception):

@@ -108,6 +108,23 @@ class PeakEvaluator:
         _finite_or_raise(out, batched)
         return out
 
+    def coefficients(self, dt: ArrayLike) -> FloatArray:
+        """Normalized segment coefficients of a batch, for evaluating the spline anywhere.
+
+        Args:
+            dt: interval durations (B, n_via - 1) [s].
+
+        Returns:
+            (p + 1, n_joints, B, n_via - 1): ``q_j(t_i + u dt_i) = sum_k c[k, j, b, i] u^k``
+            for u in [0, 1] [rad].
+
+        Raises:
+            SplineError: bad dt, or ill-conditioned rows.
+        """
+        arr = _check_dt(dt, self._hermite.m, batched=True)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return self._hermite.coefficients(arr, True)
+
     def peaks(self, dt: ArrayLike) -> Peaks:
         """Exact peaks of the spline with intervals ``dt``.
 

@@ -1,4 +1,8 @@
-"""Kinematic limits and boundary conditions of a planning problem (radians inside)."""
+"""Kinematic limits and boundary conditions of a planning problem (radians inside).
+
+`Limits` is the case file's view of the constraints: `Limits.constraints()` gives the
+built-in constraint objects of `hstraj.timing.constraints` that the timing problem uses.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import CaseError
+from hstraj.timing.constraints import (
+    AccelerationLimit,
+    Constraint,
+    JerkLimit,
+    PositionRange,
+    VelocityLimit,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -68,6 +79,22 @@ class Limits:
     def n_joints(self) -> int:
         """Number of joints these limits apply to."""
         return int(self.velocity.shape[0])
+
+    def constraints(self) -> list[Constraint]:
+        """The built-in constraints these limits stand for.
+
+        Returns:
+            `VelocityLimit`, `AccelerationLimit`, `JerkLimit`, then `PositionRange` when a
+            position bound is given.
+        """
+        out: list[Constraint] = [
+            VelocityLimit(self.velocity),
+            AccelerationLimit(self.acceleration),
+            JerkLimit(self.jerk),
+        ]
+        if self.position_lower is not None or self.position_upper is not None:
+            out.append(PositionRange(self.position_lower, self.position_upper))
+        return out
 
 
 @dataclass(frozen=True)

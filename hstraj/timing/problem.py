@@ -1,20 +1,24 @@
 """The minimum-time timing problem of Eq. (1)-(3) and (13)-(14), as functions of the intervals.
 
-`TimingProblem` turns "joint via points + limits + spline degree" into what a generic
+`TimingProblem` turns "joint via points + constraints + spline degree" into what a generic
 optimizer needs: bounds, an objective, a feasibility predicate and constraint values, each
-for one candidate or a batch. Two ways to handle the limits:
+for one candidate or a batch. The constraints are plug-ins (`hstraj.timing.constraints`);
+a `Limits` stands for its built-in velocity, acceleration, jerk and position constraints.
+Two ways to handle the limits:
 
 - ``"penalty"`` (the paper's): the variables are the intervals dt themselves; a candidate
   that breaks a limit is penalised so that it ranks below every feasible one.
 - ``"scaled"``: the variables give only the *shape* of the timing; every candidate is
-  stretched by the time-scaling factor s* (see `hstraj.spline.peaks.time_scale`) so that it is
-  feasible with its tightest limit touching, and the objective is the scaled total time.
+  stretched by the time-scaling factor s* (the largest `Constraint.min_scale` over its
+  segments) so that it is feasible with its tightest limit touching, and the objective is
+  the scaled total time.
   Valid for rest-to-rest boundaries only (stretching time would change a non-zero boundary
   velocity or acceleration), where it is exact.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import PlanningError, SplineError
 from hstraj.spline.evaluator import PeakEvaluator
+from hstraj.timing.constraints import RATIO_TOL, Constraint, SegmentBatch, VelocityLimit, root
 from hstraj.timing.limits import Boundary, Limits
 
 FloatArray = NDArray[np.float64]
@@ -30,30 +35,39 @@ LIMIT_MODES = ("scaled", "penalty")
 #: Scaled candidates are stretched by s* (1 + SCALE_MARGIN) so that rounding can never put a
 #: touching limit above its bound; it costs 1e-10 of relative time.
 SCALE_MARGIN = 1e-10
-#: Feasibility tolerance on peak / limit ratios (relative).
-RATIO_TOL = 1e-9
+
+__all__ = [
+    "LIMIT_MODES",
+    "RATIO_TOL",
+    "SCALE_MARGIN",
+    "Evaluation",
+    "TimingProblem",
+    "eq14_lower_bounds",
+]
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Peaks of a batch of candidates, reduced to what the optimizers need.
+    """A batch of candidates, reduced to what the optimizers need.
 
     Attributes:
         dt: the intervals actually evaluated (B, m) [s] (scaled in ``"scaled"`` mode).
         total_time: sum of dt (B,) [s].
-        ratio: max over joints and over velocity/acceleration/jerk of peak / limit (B,).
-        position_excess: how far the position range leaves the joint range (B,) [rad], >= 0.
+        ratio: largest peak / limit over joints, segments and the time-scalable constraints
+            (B,) [-] (a constraint that is not homogeneous contributes its `min_scale`).
+        excess: how far the scale-invariant constraints (the position range) are broken
+            (B,), >= 0 ([rad] for the position range); 0 is within them.
     """
 
     dt: FloatArray
     total_time: FloatArray
     ratio: FloatArray
-    position_excess: FloatArray
+    excess: FloatArray
 
     @property
     def feasible(self) -> NDArray[np.bool_]:
-        """Candidates within every limit (B,)."""
-        return (self.ratio <= 1.0 + RATIO_TOL) & (self.position_excess <= 0.0)
+        """Candidates within every constraint (B,)."""
+        return (self.ratio <= 1.0 + RATIO_TOL) & (self.excess <= 0.0)
 
 
 class TimingProblem:
@@ -61,36 +75,52 @@ class TimingProblem:
 
     Args:
         q_via: joint via points (n_via, n_joints) [rad].
-        limits: velocity, acceleration and jerk limits (and position range) of the joints.
+        constraints: the constraints to meet, a sequence of `Constraint` (built-in or your
+            own), or a `Limits` (its velocity, acceleration, jerk and position range).
         degree: spline degree, 3 (cubic) or 5 (quintic).
         boundary: boundary velocities/accelerations; None for rest to rest.
         limit_mode: ``"scaled"`` or ``"penalty"`` (see the module docstring).
         min_interval: floor on every interval [s], for segments where no joint moves and
-            Eq. (14) gives zero.
+            Eq. (14) gives zero (or every segment, without a velocity limit).
         upper: upper bound of each interval (m,) [s], or None for the default (see
             `default_upper_bounds`).
+        joint_names: names of the joints (default joint_1 ... joint_n), for the results.
+
+    Attributes:
+        constraint_list: the constraints, in the order given (a tuple).
+        limits: the `Limits` given, else None.
+        evaluations: candidates evaluated so far (every entry point counts).
+        observer: None, or called as ``observer(dt, total_time, feasible)`` after every
+            evaluation with the timings it stands for (B, m) [s], their totals (B,) [s] and
+            feasibility (B,) (a benchmark's recorder; the optimizers do not use it).
     """
 
     def __init__(
         self,
         q_via: ArrayLike,
-        limits: Limits,
+        constraints: Limits | Sequence[Constraint],
         degree: int = 5,
         boundary: Boundary | None = None,
         *,
         limit_mode: str = "scaled",
         min_interval: float = 1e-3,
         upper: ArrayLike | None = None,
+        joint_names: Sequence[str] | None = None,
     ) -> None:
         self.q_via = np.asarray(q_via, dtype=float)
         if self.q_via.ndim != 2 or self.q_via.shape[0] < 2:
             raise PlanningError(
                 f"q_via must have shape (n_via >= 2, n_joints), got {self.q_via.shape}"
             )
-        if self.q_via.shape[1] != limits.n_joints:
-            raise PlanningError(
-                f"q_via has {self.q_via.shape[1]} joints but the limits have {limits.n_joints}"
-            )
+        n = self.n_joints = int(self.q_via.shape[1])
+        self.limits = constraints if isinstance(constraints, Limits) else None
+        self.constraint_list = _checked_constraints(constraints, n)
+        names = tuple(joint_names) if joint_names is not None else tuple(
+            f"joint_{j + 1}" for j in range(n)
+        )
+        if len(names) != n:
+            raise PlanningError(f"{len(names)} joint names for {n} joints")
+        self.joint_names = names
         if limit_mode not in LIMIT_MODES:
             raise PlanningError(f"limit_mode must be one of {LIMIT_MODES}, got {limit_mode!r}")
         if boundary is not None and not boundary.is_rest and limit_mode == "scaled":
@@ -100,14 +130,22 @@ class TimingProblem:
             )
         if not (np.isfinite(min_interval) and min_interval > 0):
             raise PlanningError(f"min_interval must be > 0, got {min_interval}")
-        self.limits = limits
         self.degree = degree
         self.boundary = boundary
         self.limit_mode = limit_mode
         self.evaluator = PeakEvaluator(self.q_via, degree, boundary)
         self.n_vars = self.q_via.shape[0] - 1
-        self.lower = np.maximum(eq14_lower_bounds(self.q_via, limits.velocity), min_interval)
+        # Time-scalable constraints set s*; scale-invariant ones (degree 0) are checked apart.
+        self._scalable = [c for c in self.constraint_list if c.homogeneous_degree != 0]
+        self._invariant = [c for c in self.constraint_list if c.homogeneous_degree == 0]
+        velocity = [c.limit for c in self.constraint_list if isinstance(c, VelocityLimit)]
+        eq14 = (
+            eq14_lower_bounds(self.q_via, np.min(velocity, axis=0))
+            if velocity else np.zeros(self.n_vars)
+        )
+        self.lower = np.maximum(eq14, min_interval)
         self.evaluations = 0  # before the default upper bounds, which evaluate candidates
+        self.observer: Callable[[FloatArray, FloatArray, NDArray[np.bool_]], None] | None = None
         self.upper = (
             self.default_upper_bounds() if upper is None else np.asarray(upper, dtype=float)
         )
@@ -144,10 +182,11 @@ class TimingProblem:
     def _feasible_stretch(self, shape: FloatArray) -> FloatArray:
         """The shape made feasible (m,) [s], or inf where no stretch of it is."""
         if self.boundary is None or self.boundary.is_rest:
-            return shape * self.scale_factors(shape[None, :])[0]
+            r = self.segment_ratios(shape[None, :])[0].max()
+            return shape * (r if r > 0 else 1.0)
         dt = shape.copy()
         for _ in range(60):
-            if self.raw(dt[None, :]).feasible[0]:
+            if self.evaluate(dt[None, :], scaled=False).feasible[0]:
                 return dt
             dt *= 2.0
         return np.full_like(shape, np.inf)
@@ -158,26 +197,24 @@ class TimingProblem:
         return np.column_stack([self.lower, self.upper])
 
     # -- evaluation ------------------------------------------------------------------------
-    def _peaks(self, dt: FloatArray, *, per_segment: bool = False) -> dict[str, FloatArray]:
-        """Exact peaks of candidates dt (B, m), like `PeakEvaluator.peaks_batch`.
+    def _peaks(self, dt: FloatArray, per_segment: bool) -> dict[str, FloatArray]:
+        """Exact peaks of candidates dt (B, m), see `SegmentBatch.peaks`.
 
         A candidate the spline refuses (an ill-conditioned system, overflowing peaks) gets
         infinite peaks, so it ranks as infeasible instead of ending the whole run.
         """
-        if dt.ndim != 2 or dt.shape[1] != self.n_vars:
-            raise PlanningError(f"candidates must have shape (B, {self.n_vars}), got {dt.shape}")
         try:
             return dict(self.evaluator.peaks_batch(dt, per_segment=per_segment))
         except SplineError:
             pass
-        n, m = self.limits.n_joints, self.n_vars
-        shape = (n,) if not per_segment else (m, n)
+        n, m, bsz = self.n_joints, self.n_vars, dt.shape[0]
+        shape = (bsz, m, n) if per_segment else (bsz, n)
         out = {
-            "position_min": np.full((dt.shape[0], n), -np.inf),
-            "position_max": np.full((dt.shape[0], n), np.inf),
+            "position_min": np.full((bsz, n), -np.inf),
+            "position_max": np.full((bsz, n), np.inf),
         }
         for key in ("velocity", "acceleration", "jerk"):
-            out[key] = np.full((dt.shape[0], *shape), np.inf)
+            out[key] = np.full(shape, np.inf)
         for b, row in enumerate(dt):
             try:
                 pk = self.evaluator.peaks_batch(row[None, :], per_segment=per_segment)
@@ -187,133 +224,221 @@ class TimingProblem:
                 out[key][b] = value[0]
         return out
 
-    def raw(self, dt: ArrayLike) -> Evaluation:
-        """Peaks of candidates taken as they are, no scaling.
+    def _coefficients(self, dt: FloatArray) -> FloatArray:
+        """Segment coefficients (p + 1, n, B, m); NaN for candidates the spline refuses."""
+        try:
+            return self.evaluator.coefficients(dt)
+        except SplineError:
+            pass
+        out = np.full((self.degree + 1, self.n_joints, dt.shape[0], self.n_vars), np.nan)
+        for b, row in enumerate(dt):
+            try:
+                out[:, :, b : b + 1] = self.evaluator.coefficients(row[None, :])
+            except SplineError:
+                continue
+        return out
 
-        Args:
-            dt: intervals (B, m) [s].
+    def segments(self, dt: ArrayLike) -> SegmentBatch:
+        """The spline segments of candidates dt (B, m) [s], as the constraints see them.
+
+        Not counted in `evaluations` (the entry points that evaluate constraints count).
         """
-        dt = np.atleast_2d(np.asarray(dt, dtype=float))
-        pk = self._peaks(dt)
-        self.evaluations += dt.shape[0]
-        ratio = np.maximum.reduce(_max_ratios(pk, self.limits))
-        return Evaluation(dt, dt.sum(axis=1), ratio, self._position_excess(pk))
+        d = np.atleast_2d(np.asarray(dt, dtype=float))
+        if d.ndim != 2 or d.shape[1] != self.n_vars:
+            raise PlanningError(f"candidates must have shape (B, {self.n_vars}), got {d.shape}")
+        return SegmentBatch(
+            d, self.degree, self.n_joints,
+            peaks=lambda per_segment: self._peaks(d, per_segment),
+            coefficients=lambda: self._coefficients(d),
+        )
 
-    def _position_excess(self, pk: dict[str, FloatArray]) -> FloatArray:
-        excess = np.zeros(pk["position_min"].shape[0])
-        with np.errstate(invalid="ignore"):  # -inf - -inf: a refused candidate, unbounded joint
-            if self.limits.position_lower is not None:
-                low = (self.limits.position_lower - pk["position_min"]).max(axis=1)
-                excess = np.maximum(excess, low)
-            if self.limits.position_upper is not None:
-                high = (pk["position_max"] - self.limits.position_upper).max(axis=1)
-                excess = np.maximum(excess, high)
-        return np.nan_to_num(np.maximum(excess, 0.0), nan=np.inf)
+    def _assess(
+        self, dt: FloatArray, *, per_segment: bool, raw: bool
+    ) -> tuple[FloatArray, list[tuple[int | None, FloatArray]], FloatArray]:
+        """Stretch r per segment (B, m) (or (B, 1) overall), top values, excess (B,).
 
-    def scale_factors(self, shape: ArrayLike) -> FloatArray:
-        """Time-scaling factor s* of each candidate (B,) that makes it touch its limits."""
-        shape = np.atleast_2d(np.asarray(shape, dtype=float))
-        pk = self._peaks(shape)
-        self.evaluations += shape.shape[0]
-        return _scale_from_ratios(*_max_ratios(pk, self.limits))
+        The top value (B,) of a homogeneous constraint of degree k is its largest ratio; of
+        one that is not, its largest `min_scale` (its largest ratio with ``raw``). Without
+        ``per_segment`` the homogeneous constraints read whole-trajectory peaks, which is
+        cheaper, and r is their overall stretch.
+        """
+        seg = self.segments(dt)
+        bsz = seg.batch_size
+        r = np.zeros((bsz, self.n_vars if per_segment else 1))
+        tops: list[tuple[int | None, FloatArray]] = []
+        for c in self._scalable:
+            k = c.homogeneous_degree
+            if k:  # closed form, the scaling law: v / s, a / s^2, j / s^3
+                worst = c.ratios(seg).max(axis=2) if per_segment else c.max_ratios(seg)
+                top = worst.max(axis=1)
+                scale = root(worst if per_segment else top[:, None], k)
+                tops.append((k, top))
+            else:
+                scale = c.min_scale(seg)
+                top = c.max_ratios(seg).max(axis=1) if raw else scale.max(axis=1)
+                tops.append((1 if raw else None, top))
+                if not per_segment:
+                    scale = scale.max(axis=1, keepdims=True)
+            np.maximum(r, scale, out=r)
+        excess = np.zeros(bsz)
+        for c in self._invariant:
+            np.maximum(excess, -c.margins(seg).min(axis=1) - c.tolerance, out=excess)
+        np.maximum(excess, 0.0, out=excess)
+        excess[np.isnan(excess)] = np.inf  # a constraint that cannot tell: broken
+        return r, tops, excess
 
-    def evaluate(self, x: ArrayLike) -> Evaluation:
+    def evaluate(self, x: ArrayLike, *, scaled: bool | None = None) -> Evaluation:
         """Evaluate candidates in the problem's limit mode.
 
         Args:
             x: optimisation variables (B, m) or (m,): intervals [s] in ``"penalty"`` mode,
                 timing shapes in ``"scaled"`` mode.
+            scaled: override the limit mode (False: take the intervals as they are).
         """
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        if self.limit_mode == "penalty":
-            return self.raw(x)
-        pk = self._peaks(x)
+        scaled = self.limit_mode == "scaled" if scaled is None else scaled
+        r, tops, excess = self._assess(x, per_segment=False, raw=not scaled)
         self.evaluations += x.shape[0]
-        v, a, j = _max_ratios(pk, self.limits)
-        s = _scale_from_ratios(v, a, j) * (1.0 + SCALE_MARGIN)
+        if not scaled:
+            ratio = np.zeros(x.shape[0])
+            for _, top in tops:
+                np.maximum(ratio, top, out=ratio)
+            return self._observed(Evaluation(x, x.sum(axis=1), ratio, excess))
+        s = r.max(axis=1)
+        # A path where nothing moves has s* = 0: any timing is feasible; keep the shape as is.
+        s = np.where(s > 0, s, 1.0) * (1.0 + SCALE_MARGIN)
         dt = x * s[:, None]
-        # Stretching by s divides velocity by s, acceleration by s^2, jerk by s^3.
+        ratio = np.zeros(x.shape[0])
         with np.errstate(invalid="ignore"):  # inf / inf: a candidate the spline refused
-            ratio = np.maximum.reduce([v / s, a / s**2, j / s**3])
+            for k, top in tops:
+                np.maximum(ratio, top / s**k if k else top / s, out=ratio)
         ratio = np.where(np.isfinite(s), ratio, np.inf)
         # The geometric path does not change with s, nor does its position range.
-        return Evaluation(dt, dt.sum(axis=1), ratio, self._position_excess(pk))
+        return self._observed(Evaluation(dt, dt.sum(axis=1), ratio, excess))
 
-    def objective_batch(self, x: ArrayLike) -> FloatArray:
-        """Objective of candidates (B,).
+    def _observed(self, ev: Evaluation) -> Evaluation:
+        if self.observer is not None:
+            self.observer(ev.dt, ev.total_time, ev.feasible)
+        return ev
+
+    def objective(self, x: ArrayLike) -> float | FloatArray:
+        """Objective of one candidate (m,) (a float) or of a batch (B, m) (an array (B,)).
 
         The total time if feasible, else a penalty above any feasible total time in the box
         that grows with the violation.
         """
-        ev = self.evaluate(x)
+        arr = np.asarray(x, dtype=float)
+        ev = self.evaluate(arr)
         penalty = self.upper.sum() * self.n_vars * (
-            2.0 + np.maximum(ev.ratio - 1.0, 0.0) + ev.position_excess
+            2.0 + np.maximum(ev.ratio - 1.0, 0.0) + ev.excess
         )
         out = np.where(ev.feasible, ev.total_time, penalty)
-        return np.where(np.isfinite(out), out, np.inf)
+        out = np.where(np.isfinite(out), out, np.inf)
+        return float(out[0]) if arr.ndim == 1 else out
 
-    def objective(self, x: ArrayLike) -> float:
-        """Objective of one candidate (m,)."""
-        return float(self.objective_batch(np.asarray(x, dtype=float)[None, :])[0])
+    def feasible(self, x: ArrayLike) -> bool | NDArray[np.bool_]:
+        """Whether candidates meet every constraint, in the problem's limit mode.
 
-    def feasible(self, x: ArrayLike) -> bool:
-        """Whether one candidate (m,) meets every limit, in the problem's limit mode."""
-        return bool(self.evaluate(np.asarray(x, dtype=float)[None, :]).feasible[0])
+        A bool for one candidate (m,), an array (B,) for a batch (B, m).
+        """
+        arr = np.asarray(x, dtype=float)
+        ok = self.evaluate(arr).feasible
+        return bool(ok[0]) if arr.ndim == 1 else ok
 
     def constraints(self, dt: ArrayLike) -> FloatArray:
-        """Constraint values g(dt) >= 0 of one candidate (3 n_joints + 2 n_joints,), Eq. (3).
+        """Constraint values g(dt) >= 0 of one candidate (m,), Eq. (3), for SLSQP.
 
-        ``1 - peak/limit`` for velocity, acceleration, jerk of every joint, then the position
-        margins to the lower and upper joint bounds [rad] (0 where unbounded).
+        Every constraint's `Constraint.margins`, in order: for the built-ins ``1 -
+        peak/limit`` of velocity, acceleration and jerk per joint, then the position margins
+        to the lower and upper joint bounds [rad] (0 where unbounded).
         """
-        dt = np.asarray(dt, dtype=float)[None, :]
-        pk = self._peaks(dt)
+        seg = self.segments(np.asarray(dt, dtype=float)[None, :])
         self.evaluations += 1
-        lim = self.limits
-        parts = [
-            1.0 - pk["velocity"][0] / lim.velocity,
-            1.0 - pk["acceleration"][0] / lim.acceleration,
-            1.0 - pk["jerk"][0] / lim.jerk,
-        ]
-        n = lim.n_joints
-        lo = lim.position_lower if lim.position_lower is not None else np.full(n, -np.inf)
-        hi = lim.position_upper if lim.position_upper is not None else np.full(n, np.inf)
-        with np.errstate(invalid="ignore"):  # -inf - -inf: a refused candidate
-            parts.append(np.nan_to_num(pk["position_min"][0] - lo, nan=-np.inf, posinf=0.0))
-            parts.append(np.nan_to_num(hi - pk["position_max"][0], nan=-np.inf, posinf=0.0))
+        margins = [c.margins(seg)[0] for c in self.constraint_list]
+        if self.observer is not None:
+            ok = all(bool(g.min() >= -c.tolerance) for g, c in zip(margins, self.constraint_list,
+                                                                  strict=True))
+            self.observer(seg.dt, seg.dt.sum(axis=1), np.array([ok]))
+        g = np.concatenate(margins)
         # A candidate the spline refused has infinite peaks: a large, finite violation
         # keeps SLSQP's arithmetic finite.
-        return np.maximum(np.nan_to_num(np.concatenate(parts), nan=-1e12), -1e12)
+        return np.maximum(np.nan_to_num(g, nan=-1e12), -1e12)
 
     def segment_ratios(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Tightest limit of every segment, on the time-scaling scale.
+        """Tightest constraint of every segment, on the time-scaling scale.
 
-        ``r_i = max_j max(v_ij / V_j, sqrt(a_ij / A_j), cbrt(j_ij / J_j))`` with v_ij, a_ij,
-        j_ij the exact peaks of joint j on segment i. Stretching every interval by s divides
-        every r_i by s, so ``max_i r_i`` is the time-scaling factor s*.
+        ``r_i`` is the largest `Constraint.min_scale` of segment i; for the built-ins
+        ``max_j max(v_ij / V_j, sqrt(a_ij / A_j), cbrt(j_ij / J_j))``. Stretching every
+        interval by s divides every r_i by s, so ``max_i r_i`` is the time-scaling factor s*.
 
         Args:
             dt: intervals (B, m) [s].
 
         Returns:
-            r (B, m) [-] and the position excess (B,) [rad] (>= 0; 0 is within range).
+            r (B, m) [-] and the excess of the scale-invariant constraints (B,) (>= 0; 0 is
+            within them; [rad] for the position range).
         """
-        dt = np.atleast_2d(np.asarray(dt, dtype=float))
-        pk = self._peaks(dt, per_segment=True)
-        self.evaluations += dt.shape[0]
-        lim = self.limits
-        r = np.maximum.reduce(
-            [
-                (pk["velocity"] / lim.velocity).max(axis=2),
-                np.sqrt((pk["acceleration"] / lim.acceleration).max(axis=2)),
-                np.cbrt((pk["jerk"] / lim.jerk).max(axis=2)),
-            ]
-        )
-        return r, self._position_excess(pk)
+        d = np.atleast_2d(np.asarray(dt, dtype=float))
+        r, _, excess = self._assess(d, per_segment=True, raw=False)
+        self.evaluations += d.shape[0]
+        if self.observer is not None:
+            worst = r.max(axis=1)
+            if self.boundary is None or self.boundary.is_rest:
+                # Stretching by s* = max_i r_i makes any candidate feasible with its
+                # tightest limit touching (the "scaled" reading, as `evaluate` gives it).
+                s = np.where(worst > 0, worst, 1.0) * (1.0 + SCALE_MARGIN)
+                self.observer(d * s[:, None], d.sum(axis=1) * s, excess <= 0.0)
+            else:
+                self.observer(d, d.sum(axis=1), (worst <= 1.0 + RATIO_TOL) & (excess <= 0.0))
+        return r, excess
 
     def to_intervals(self, x: ArrayLike) -> FloatArray:
         """The intervals dt (m,) [s] a solution x stands for (scaled in ``"scaled"`` mode)."""
         return self.evaluate(np.asarray(x, dtype=float)[None, :]).dt[0]
+
+
+def _checked_constraints(
+    constraints: Limits | Sequence[Constraint], n_joints: int
+) -> tuple[Constraint, ...]:
+    """The constraint list, checked: Constraint instances, for n_joints, distinct names."""
+    if isinstance(constraints, Limits):
+        if constraints.n_joints != n_joints:
+            raise PlanningError(
+                f"q_via has {n_joints} joints but the limits have {constraints.n_joints}"
+            )
+        items: tuple[Constraint, ...] = tuple(constraints.constraints())
+    else:
+        if isinstance(constraints, Constraint):
+            constraints = [constraints]
+        try:
+            items = tuple(constraints)
+        except TypeError:
+            raise PlanningError(
+                "constraints must be a Limits or a list of hstraj Constraint objects, got "
+                f"{type(constraints).__name__}"
+            ) from None
+    if not items:
+        raise PlanningError("a timing problem needs at least one constraint")
+    for c in items:
+        if not isinstance(c, Constraint):
+            raise PlanningError(
+                f"constraints must be hstraj.Constraint objects, got {type(c).__name__}"
+            )
+        if c.homogeneous_degree is not None and (
+            isinstance(c.homogeneous_degree, bool)
+            or not isinstance(c.homogeneous_degree, int)
+            or c.homogeneous_degree < 0
+        ):
+            raise PlanningError(
+                f"constraint {c.name!r}: homogeneous_degree must be an integer >= 0 or None, "
+                f"got {c.homogeneous_degree!r}"
+            )
+        c.check_joints(n_joints)
+    names = [c.name for c in items]
+    repeated = sorted({x for x in names if names.count(x) > 1})
+    if repeated:
+        raise PlanningError(f"constraint names must be distinct; repeated: {repeated}")
+    return items
 
 
 def eq14_lower_bounds(q_via: ArrayLike, velocity: ArrayLike) -> FloatArray:
@@ -328,21 +453,3 @@ def eq14_lower_bounds(q_via: ArrayLike, velocity: ArrayLike) -> FloatArray:
     """
     q = np.asarray(q_via, dtype=float)
     return np.asarray((np.abs(np.diff(q, axis=0)) / np.asarray(velocity, dtype=float)).max(axis=1))
-
-
-def _max_ratios(
-    pk: dict[str, FloatArray], limits: Limits
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Largest peak / limit over joints of velocity, acceleration and jerk, each (B,)."""
-    return (
-        (pk["velocity"] / limits.velocity).max(axis=1),
-        (pk["acceleration"] / limits.acceleration).max(axis=1),
-        (pk["jerk"] / limits.jerk).max(axis=1),
-    )
-
-
-def _scale_from_ratios(v: FloatArray, a: FloatArray, j: FloatArray) -> FloatArray:
-    """s* = max(v/V, sqrt(a/A), cbrt(j/J)) of each candidate (B,), from `_max_ratios`."""
-    s = np.maximum.reduce([v, np.sqrt(a), np.cbrt(j)])
-    # A path where nothing moves has s* = 0: any timing is feasible; keep the shape as is.
-    return np.where(s > 0, s, 1.0)

@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
+    from hstraj.timing.constraints import Constraint
     from hstraj.timing.limits import Limits
     from hstraj.trajectory import Trajectory
 
@@ -97,32 +98,43 @@ def _dense(traj: Trajectory, per_piece: int = 60) -> tuple[FloatArray, list[Floa
     return t, [traj(t, order) for order in range(4)]
 
 
-def _limit_values(limits: Limits | None, n_joints: int) -> dict[str, list[tuple[float, ...]]]:
-    """Per quantity, the limit values [deg...] to draw for each joint."""
+def _limit_values(limits: Any, n_joints: int) -> dict[str, list[tuple[float, ...]]]:
+    """Per quantity, the limit values [deg...] to draw for each joint.
+
+    Every constraint that names a profile (`Constraint.limit_lines`) adds its finite bounds.
+    """
     out: dict[str, list[tuple[float, ...]]] = {q[0]: [()] * n_joints for q in QUANTITIES}
     if limits is None:
         return out
-    if limits.n_joints != n_joints:
+    items = limits.constraints() if hasattr(limits, "constraints") else limits
+    try:
+        items = list(items)
+    except TypeError:
         raise OutputError(
-            f"cannot plot: the limits are for {limits.n_joints} joints, the trajectory has "
-            f"{n_joints}"
-        )
-    for name, attr in (
-        ("velocity", "velocity"),
-        ("acceleration", "acceleration"),
-        ("jerk", "jerk"),
-    ):
-        values = np.degrees(np.asarray(getattr(limits, attr), dtype=float))
-        out[name] = [(float(-v), float(v)) for v in values]
-    lower, upper = limits.position_lower, limits.position_upper
-    pos: list[tuple[float, ...]] = []
-    for j in range(n_joints):
-        vals = []
+            f"cannot plot limits of type {type(limits).__name__}: pass a Limits or a list of "
+            "constraints"
+        ) from None
+    by_order = {order: name for name, order, _ in QUANTITIES}
+    for c in items:
+        lines = c.limit_lines() if hasattr(c, "limit_lines") else None
+        if lines is None or lines[0] not in by_order:
+            continue
+        order, lower, upper = lines
+        vals: list[list[float]] = [[] for _ in range(n_joints)]
         for bound in (lower, upper):
-            if bound is not None and math.isfinite(float(bound[j])):
-                vals.append(math.degrees(float(bound[j])))
-        pos.append(tuple(vals))
-    out["position"] = pos
+            if bound is None:
+                continue
+            arr = np.asarray(bound, dtype=float)
+            if arr.shape != (n_joints,):
+                raise OutputError(
+                    f"cannot plot: the limits are for {arr.shape[0] if arr.ndim else 1} "
+                    f"joints, the trajectory has {n_joints}"
+                )
+            for j in range(n_joints):
+                if math.isfinite(float(arr[j])):
+                    vals[j].append(math.degrees(float(arr[j])))
+        name = by_order[order]
+        out[name] = [tuple(old) + tuple(new) for old, new in zip(out[name], vals, strict=True)]
     return out
 
 
@@ -184,7 +196,7 @@ def _save(fig: Figure, path: str | os.PathLike[str]) -> list[Path]:
 
 def plot_profiles(
     result_or_traj: Any,
-    limits: Limits | None = None,
+    limits: Limits | Sequence[Constraint] | None = None,
     path: str | os.PathLike[str] | None = None,
     *,
     title: str | None = None,
@@ -194,8 +206,9 @@ def plot_profiles(
     Args:
         result_or_traj: a ``PlanResult`` (its ``trajectory``, ``limits``, ``case_name``,
             ``spline`` and ``method`` are used) or a ``Trajectory``.
-        limits: limits to draw as dashed lines (velocity, acceleration, jerk as +-limit,
-            position range when given); default: ``result.limits`` when there is one.
+        limits: limits to draw as dashed lines, a `Limits` or a list of constraints
+            (velocity, acceleration, jerk as +-limit, position range when given, and any
+            constraint's `limit_lines`); default: the result's constraints or limits.
         path: when given, the figure is written to ``<stem>.png`` and ``<stem>.svg``
             (a ``.png``/``.svg`` suffix on ``path`` is replaced; any other is kept).
         title: figure title; default names the case, spline, method and total time.
@@ -209,7 +222,9 @@ def plot_profiles(
     """
     traj = _trajectory_of(result_or_traj)
     if limits is None:
-        limits = getattr(result_or_traj, "limits", None)
+        limits = getattr(result_or_traj, "constraints", None) or getattr(
+            result_or_traj, "limits", None
+        )
     names = traj.joint_names
     n = len(names)
     limit_values = _limit_values(limits, n)
@@ -253,7 +268,7 @@ def plot_comparison(
     results: Sequence[Any],
     path: str | os.PathLike[str] | None = None,
     *,
-    limits: Limits | None = None,
+    limits: Limits | Sequence[Constraint] | None = None,
     labels: Sequence[str] | None = None,
 ) -> Figure:
     """Overlay several trajectories (e.g. cubic against quintic) as in Figs. 4-7 of the paper.
@@ -262,7 +277,7 @@ def plot_comparison(
         results: ``PlanResult`` objects or ``Trajectory`` objects over the same joints
             (one to four).
         path: when given, written to ``<stem>.png`` and ``<stem>.svg``.
-        limits: limits to draw; default: the first result's ``limits``.
+        limits: limits to draw (as in `plot_profiles`); default: the first result's.
         labels: legend labels; default: spline name (``result.spline`` or the degree).
             The total time is always appended.
 
@@ -289,7 +304,7 @@ def plot_comparison(
     if labels is not None and len(labels) != len(items):
         raise OutputError(f"{len(labels)} labels for {len(items)} results")
     if limits is None:
-        limits = getattr(items[0], "limits", None)
+        limits = getattr(items[0], "constraints", None) or getattr(items[0], "limits", None)
     n = len(names)
     limit_values = _limit_values(limits, n)
     dense = [_dense(traj) for traj in trajs]

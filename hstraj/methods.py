@@ -1,0 +1,287 @@
+"""`solve` and the method registry: a prepared `TimingProblem` in, a `PlanResult` out.
+
+`METHODS` is the registry: method name -> `Method` (the function that runs it on a problem
+and the frozen dataclass of its options). `solve` checks the request, runs the method, and
+makes the exact final check (`hstraj.timing.verdict.verdict`) on the spline built afresh from
+the timing found; `hstraj.plan_joints` and `hstraj.plan` are thin layers over it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hstraj.errors import PlanningError, SplineError
+from hstraj.optimize.base import Status
+from hstraj.optimize.harmony import HarmonyOptions, harmony_search
+from hstraj.optimize.sqp import SQPOptions, sqp
+from hstraj.optimize.tsqp import TSQPOptions, time_scaled_sqp
+from hstraj.result import PlanResult
+from hstraj.spline.piecewise import interpolate
+from hstraj.timing.constraints import PositionRange
+from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
+from hstraj.timing.verdict import spline_segments, verdict
+from hstraj.trajectory import Trajectory
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["DEFAULT_MAX_EVALS", "DEFAULT_METHOD", "METHODS", "Method", "solve"]
+
+DEFAULT_METHOD = "tsqp"
+DEFAULT_MAX_EVALS = 20_000
+#: The paper's SQP start (section 5): every interval 2.0 s.
+PAPER_SQP_START = 2.0
+SPLINE_NAMES = {3: "cubic", 5: "quintic"}
+
+
+@dataclass(frozen=True)
+class Run:
+    """What every method is given besides the problem and its options."""
+
+    seed: int | None
+    max_evals: int
+    stop_below: float | None
+    x0: FloatArray | None
+    callback: Callable[[Any], None] | None
+    polish: bool
+
+
+@dataclass(frozen=True)
+class Ran:
+    """What a method hands back: the optimizer's result, its timing, what actually ran."""
+
+    opt: Any
+    dt: FloatArray
+    method: str
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Method:
+    """A planning method of the registry.
+
+    Attributes:
+        name: the name `solve` and the CLI take.
+        options: the frozen dataclass of its options (None in `solve` means its defaults).
+        run: runs it: ``run(problem, options, run) -> Ran``.
+        summary: one line for documentation.
+    """
+
+    name: str
+    options: type
+    run: Callable[[TimingProblem, Any, Run], Ran]
+    summary: str
+
+
+def _start(problem: TimingProblem, x0: FloatArray | None, default: FloatArray) -> FloatArray:
+    start = default if x0 is None else x0
+    if start.shape != (problem.n_vars,) or not np.all(np.isfinite(start)):
+        raise PlanningError(f"x0 must hold {problem.n_vars} finite intervals [s]")
+    return np.clip(start, problem.lower, problem.upper)
+
+
+def _run_tsqp(problem: TimingProblem, opts: TSQPOptions, run: Run) -> Ran:
+    if problem.boundary is not None and not problem.boundary.is_rest:
+        ran = _run_sqp(problem, SQPOptions(), run)
+        return replace(ran, note="tsqp needs rest-to-rest boundaries; the paper's SQP ran instead")
+    opt = time_scaled_sqp(
+        problem, run.x0, max_evals=run.max_evals, stop_below=run.stop_below,
+        callback=run.callback, max_iter=opts.max_iter, ftol=opts.ftol,
+    )
+    return Ran(opt, np.asarray(opt.x, dtype=float), "tsqp")
+
+
+def _run_sqp(problem: TimingProblem, opts: SQPOptions, run: Run) -> Ran:
+    start = _start(problem, run.x0, np.full(problem.n_vars, PAPER_SQP_START))
+    opt = sqp(
+        lambda x: float(np.sum(x)), start, problem.bounds, constraints=problem.constraints,
+        jac=lambda x: np.ones_like(x), max_evals=run.max_evals, stop_below=run.stop_below,
+        callback=run.callback, options=opts,
+    )
+    return Ran(opt, np.asarray(opt.x, dtype=float), "sqp")
+
+
+def _harmony(variant: str) -> Callable[[TimingProblem, HarmonyOptions, Run], Ran]:
+    def run_harmony(problem: TimingProblem, opts: HarmonyOptions, run: Run) -> Ran:
+        # With polish, keep part of the budget for the exact local finish. The evaluation
+        # budget governs; NHS spends several evaluations per improvisation.
+        reserve = min(run.max_evals // 4, 40 * (problem.n_vars + 1)) if run.polish else 0
+        opts = replace(opts, max_evals=int(max(run.max_evals - reserve, 2 * opts.hms)),
+                       max_iter=None, stop_below=run.stop_below)
+        feasible = None
+        if problem.limit_mode == "penalty":
+            feasible = lambda x: bool(problem.feasible(x))  # noqa: E731
+        opt = harmony_search(
+            lambda x: float(problem.objective(x)), problem.bounds, variant=variant,
+            options=opts, seed=run.seed, feasible=feasible,
+            x0=None if run.x0 is None else _start(problem, run.x0, run.x0),
+            batch_func=problem.objective, callback=run.callback,
+        )
+        dt = problem.to_intervals(opt.x)
+        if not (run.polish and problem.limit_mode == "scaled"
+                and problem.evaluations < run.max_evals):
+            return Ran(opt, dt, variant)
+        # Finish the global search with the exact local method from its best point.
+        fine = time_scaled_sqp(
+            problem, dt, max_evals=run.max_evals - problem.evaluations,
+            stop_below=run.stop_below, callback=run.callback,
+        )
+        if fine.success and fine.fun < dt.sum():
+            note = f"polished by tsqp ({fine.nfev} evaluations)"
+            return Ran(opt, np.asarray(fine.x, dtype=float), variant, note)
+        return Ran(opt, dt, variant)
+
+    return run_harmony
+
+
+#: The registry: method name -> `Method`. "tsqp": hstraj's time-scaled SQP (fast, local);
+#: "nhs": the paper's new HS; "ihs": improved HS (Mahdavi et al. 2007); "hs": original HS
+#: (Geem et al. 2001); "sqp": the paper's SQP baseline (SLSQP from {2.0, ...}).
+METHODS: dict[str, Method] = {
+    "tsqp": Method("tsqp", TSQPOptions, _run_tsqp,
+                   "hstraj's time-scaled SQP: computed start, per-segment constraints"),
+    "nhs": Method("nhs", HarmonyOptions, _harmony("nhs"), "the paper's new harmony search"),
+    "ihs": Method("ihs", HarmonyOptions, _harmony("ihs"), "improved harmony search"),
+    "hs": Method("hs", HarmonyOptions, _harmony("hs"), "original harmony search"),
+    "sqp": Method("sqp", SQPOptions, _run_sqp, "the paper's SQP baseline (SLSQP)"),
+}
+
+
+def solve(
+    problem: TimingProblem,
+    method: str = DEFAULT_METHOD,
+    *,
+    options: Any = None,
+    seed: int | None = None,
+    max_evals: int = DEFAULT_MAX_EVALS,
+    stop_below: float | None = None,
+    x0: ArrayLike | None = None,
+    callback: Callable[[Any], None] | None = None,
+    polish: bool = False,
+) -> PlanResult:
+    """Find the minimum-time timing of a prepared problem.
+
+    Args:
+        problem: the timing problem (via points, constraints, degree, boundary, limit mode).
+        method: a name of `METHODS`: "tsqp" (default), "nhs", "ihs", "hs" or "sqp".
+        options: the method's options (`TSQPOptions`, `HarmonyOptions` or `SQPOptions`, see
+            ``METHODS[method].options``); None for its defaults.
+        seed: seed of the optimizer's random numbers (same seed, same result).
+        max_evals: budget of candidate evaluations.
+        stop_below: stop as soon as the best total time is below this [s].
+        x0: start intervals (n_via - 1,) [s] (SQP's start, tsqp's start, a harmony of the
+            initial memory); None for each method's default.
+        callback: called with the optimizer's intermediate result; raise StopIteration to stop.
+        polish: after a harmony search in "scaled" mode, refine its best timing with "tsqp"
+            within the remaining budget.
+
+    Returns:
+        The `PlanResult`; ``feasible`` is the verdict of an exact final check.
+
+    Raises:
+        PlanningError: unknown method, options of the wrong class, bad budget or start.
+    """
+    if not isinstance(problem, TimingProblem):
+        raise PlanningError(f"solve needs a hstraj.TimingProblem, got {type(problem).__name__}")
+    entry = METHODS.get(method) if isinstance(method, str) else None
+    if entry is None:
+        raise PlanningError(f"method must be one of {tuple(METHODS)}, got {method!r}")
+    if options is None:
+        options = entry.options()
+    elif not isinstance(options, entry.options):
+        raise PlanningError(
+            f"method {method!r} takes {entry.options.__name__} options, got "
+            f"{type(options).__name__}"
+        )
+    if isinstance(max_evals, bool) or not isinstance(max_evals, (int, np.integer)) or (
+        max_evals < 1
+    ):
+        raise PlanningError(f"max_evals must be a positive integer, got {max_evals!r}")
+    if stop_below is not None and not (np.isfinite(stop_below) and stop_below > 0):
+        raise PlanningError(f"stop_below must be a positive number of seconds, got {stop_below}")
+    start = None if x0 is None else np.asarray(x0, dtype=float)
+    run = Run(seed, int(max_evals), stop_below, start, callback, bool(polish))
+    begin = time.perf_counter()
+    ran = entry.run(problem, options, run)
+    wall = time.perf_counter() - begin
+    return _finish(problem, ran, method, seed, wall)
+
+
+def _finish(
+    problem: TimingProblem, ran: Ran, requested: str, seed: int | None, wall: float
+) -> PlanResult:
+    """The exact final check on a spline built afresh, not on the optimizer's numbers."""
+    q_via, degree, boundary = problem.q_via, problem.degree, problem.boundary
+    rest = boundary is None or boundary.is_rest
+    dt, notes = ran.dt, [ran.note] if ran.note else []
+    try:
+        spline = interpolate(q_via, dt, degree, boundary)
+    except SplineError as exc:
+        # An optimizer that found nothing feasible may end on intervals too disparate to
+        # build (SQP's last iterate); fall back to the timing the default box is built on.
+        dt = problem.upper / 2.0
+        try:
+            spline = interpolate(q_via, dt, degree, boundary)
+        except SplineError:
+            raise PlanningError(
+                f"the optimizer's best timing cannot be built ({exc}); raise max_evals or "
+                "give upper bounds closer to a feasible timing"
+            ) from None
+        notes.append("its last timing was ill-conditioned, replaced by the default timing")
+    # One form: the piecewise polynomial the trajectory evaluates and exports.
+    check = verdict(problem.constraint_list, spline_segments(spline))
+    if rest:
+        # Rest to rest: a timing that breaks a time-scalable constraint (SQP out of budget,
+        # a penalty run that found nothing feasible) is stretched onto its limits rather
+        # than handed back; the path, hence the position range, does not change. Rounding
+        # can leave a stretched timing a hair above a limit: stretch again, growing margin.
+        total = 1.0
+        for attempt in range(4):
+            if not check.scale > 1.0:
+                break
+            factor = check.scale * (1.0 + SCALE_MARGIN * 10.0**attempt)
+            total *= factor
+            dt = dt * factor
+            spline = interpolate(q_via, dt, degree, boundary)
+            check = verdict(problem.constraint_list, spline_segments(spline))
+        if total > 1.0:
+            notes.append(f"the optimizer's timing broke a limit, stretched {total:.6g} times")
+    message = "; ".join([str(getattr(ran.opt, "message", "")), *notes]).strip("; ")
+    if not check.feasible:
+        message = f"{message}; the best timing found breaks a limit (see peak_ratio)".lstrip("; ")
+    status = int(getattr(ran.opt, "status", Status.FAILED))
+    return PlanResult(
+        case_name="joints",
+        spline=SPLINE_NAMES.get(degree, f"degree-{degree}"),
+        method=ran.method,
+        seed=seed,
+        limit_mode=problem.limit_mode,
+        trajectory=Trajectory(spline, problem.joint_names),
+        intervals=dt,
+        via_times=np.asarray(spline.via_times, dtype=float),
+        total_time=spline.duration,  # T of the trajectory, to the bit
+        peak_ratio={
+            c.name: check.ratios[c.name]
+            for c in problem.constraint_list
+            if not isinstance(c, PositionRange)
+        },
+        position_range=check.position_range,
+        feasible=check.feasible,
+        evaluations=int(problem.evaluations),
+        wall_time=wall,
+        history=ran.opt.history,
+        joint_names=problem.joint_names,
+        joint_via_points=q_via,
+        limits=problem.limits,
+        lower_bounds=problem.lower.copy(),
+        message=message,
+        success=bool(getattr(ran.opt, "success", False)) and check.feasible,
+        status=status,
+        requested_method=requested,
+        constraints=problem.constraint_list,
+    )
