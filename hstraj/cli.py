@@ -100,6 +100,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="spline degree (default: quintic)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: ./hstraj-out/<case name>/)")
+    p.add_argument("--bag", type=Path, default=None, metavar="DIR",
+                   help="also write a ROS 2 bag (trajectory_msgs/msg/JointTrajectory on "
+                        "/joint_trajectory) into the new folder DIR; needs rosbags")
     _add_planning_options(p)
 
     d = sub.add_parser("demo", help="plan the shipped QH165 case, cubic and quintic")
@@ -172,9 +175,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     case = load_case(args.case)
     out = args.out if args.out is not None else Path("hstraj-out") / safe_dirname(case.name)
     prepare_out(out)
+    if args.bag is not None:  # before the planning, not after it
+        from hstraj.io.rosbag import check_bag_target
+
+        check_bag_target(args.bag)
     result = _plan_one(case, args, args.spline)
     written = write_outputs(result, out, rate=args.rate, html=not args.no_html,
-                            plots=not args.no_plots)
+                            plots=not args.no_plots, bag=args.bag)
     if not args.quiet:
         print(result.summary())
         print(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))

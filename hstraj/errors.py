@@ -92,3 +92,11 @@ class PlanningError(HstrajError):
 
 class OutputError(HstrajError):
     """An output (CSV, JSON, plot, HTML) cannot be written."""
+
+
+class TrajectoryError(HstrajError, ValueError):
+    """A trajectory is evaluated, sampled or exported with arguments that do not fit it.
+
+    For example a time before 0, or past the end of a trajectory that does not end at rest;
+    a sample rate that is not a positive number; efforts of the wrong shape.
+    """

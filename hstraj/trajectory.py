@@ -1,26 +1,25 @@
-"""The planned joint trajectory: evaluation, uniform sampling, CSV and JSON export.
+"""The planned joint trajectory: evaluation, sampling on a fixed-rate grid, CSV and JSON export.
 
 A :class:`Trajectory` is a joint spline plus the names of the joints it drives. The spline
 is the piecewise-polynomial (Hermite) form of :mod:`hstraj.spline.piecewise`, the one the
 optimizers and the feasibility verdict evaluate (or any object with the same interface);
 its B-spline control points are one call away (``traj.spline.to_bspline()``) and go into
-:meth:`Trajectory.to_dict` (``result.json``). It answers ``traj(t, order)`` with
-shape ``(len(t), n_joints)`` like ``scipy.interpolate.BSpline(x, nu)``, samples itself on
-a uniform time grid, and writes the samples for a controller:
+:meth:`Trajectory.to_dict`. Evaluation follows scipy's ``BSpline`` and toppra's paths:
+``traj(t, order)`` gives ``(n_joints,)`` for a scalar ``t`` and ``(N, n_joints)`` for an
+array, and ruckig's ``at_time(t)`` gives position, velocity and acceleration at once.
 
-- CSV: one row per sample, column ``time`` [s] then, per joint ``J`` in order,
-  ``J_pos, J_vel, J_acc, J_jerk`` [rad, rad/s, rad/s^2, rad/s^3]; every number is written
-  with Python's shortest round-trip ``repr`` so it reads back bit for bit.
-- JSON: a ROS ``trajectory_msgs/JointTrajectory`` (ROS 2 field names), see
-  :meth:`Trajectory.to_json`.
+Samples lie on the grid ``k / rate`` (:func:`sample_times`), the last at the first grid
+time >= T, holding the rest state, so that a fixed-rate streamer never sees an odd step.
+The exports (formats and readers in :mod:`hstraj.io.export`, written atomically):
 
-Both writes are atomic (:mod:`hstraj.io.atomic`).
+- CSV: one row per sample: ``time``, then ``J_pos, J_vel, J_acc, J_jerk`` per joint.
+- JSON: exactly a ROS 2 ``trajectory_msgs/msg/JointTrajectory``, nothing else (see
+  :meth:`Trajectory.to_json`); what the message cannot hold is in :meth:`Trajectory.to_dict`
+  (``result.json``); a ROS 2 bag of the same message: :mod:`hstraj.io.rosbag`.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
@@ -32,30 +31,18 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hstraj.errors import OutputError, SplineError
+from hstraj.errors import TrajectoryError
+from hstraj.io import export
 from hstraj.io.atomic import atomic_write_text
 
 FloatArray = NDArray[np.float64]
 
-__all__ = [
-    "CSV_SUFFIXES",
-    "Samples",
-    "Trajectory",
-    "TrajectoryData",
-    "read_csv",
-    "read_json",
-    "sample_times",
-]
+__all__ = ["Samples", "Trajectory", "sample_times"]
 
-#: Column suffixes of each joint in the CSV, in order: position, velocity, acceleration, jerk.
-CSV_SUFFIXES = ("_pos", "_vel", "_acc", "_jerk")
-
-#: Version of the "hstraj" block of the JSON export.
-JSON_FORMAT_VERSION = 1
-
-# A final gap shorter than this fraction of the sample period is floating-point noise of
-# k / rate, not a real gap: the last grid point is moved onto T instead of adding T.
-_MERGE_FRACTION = 1e-6
+# Times this close to the ends of [0, T] (relative to max(T, 1 s)) are the ends: the
+# rounding of the caller's own sum of the intervals, never a real time outside.
+_END_RTOL = 1e-12
+_MAX_SAMPLES = 50_000_000
 
 
 class _SplineLike(Protocol):
@@ -81,11 +68,11 @@ class Samples:
     """A trajectory sampled on a time grid (read-only arrays).
 
     Attributes:
-        time: sample times (N,) [s], from 0 to T inclusive.
+        time: sample times (N,) [s], ``k / rate`` from 0 (see :func:`sample_times`).
         position: (N, n_joints) [rad].
         velocity: (N, n_joints) [rad/s].
         acceleration: (N, n_joints) [rad/s^2].
-        jerk: (N, n_joints) [rad/s^3].
+        jerk: (N, n_joints) [rad/s^3] (NaN where unknown: a ROS message has no jerk).
     """
 
     time: FloatArray
@@ -97,13 +84,15 @@ class Samples:
     def __post_init__(self) -> None:
         time = _frozen(self.time)
         if time.ndim != 1 or time.size == 0:
-            raise SplineError(f"Samples.time must be a non-empty 1-D array, got {time.shape}")
+            raise TrajectoryError(
+                f"Samples.time must be a non-empty 1-D array, got shape {time.shape}"
+            )
         object.__setattr__(self, "time", time)
         shape = None
         for name in ("position", "velocity", "acceleration", "jerk"):
             arr = _frozen(getattr(self, name))
             if arr.ndim != 2 or arr.shape[0] != time.size or (shape and arr.shape != shape):
-                raise SplineError(
+                raise TrajectoryError(
                     f"Samples.{name} must have shape ({time.size}, n_joints), got {arr.shape}"
                 )
             shape = arr.shape
@@ -122,9 +111,9 @@ class Samples:
     def derivative(self, order: int) -> FloatArray:
         """The samples of one derivative: 0 position, 1 velocity, 2 acceleration, 3 jerk."""
         fields = (self.position, self.velocity, self.acceleration, self.jerk)
-        integer = isinstance(order, (int, np.integer)) and not isinstance(order, bool)
+        integer = isinstance(order, int | np.integer) and not isinstance(order, bool)
         if not integer or not 0 <= order <= 3:
-            raise SplineError(f"order must be 0, 1, 2 or 3, got {order!r}")
+            raise TrajectoryError(f"order must be 0, 1, 2 or 3, got {order!r}")
         return fields[int(order)]
 
 
@@ -132,46 +121,49 @@ def _check_rate(rate_hz: object) -> float:
     try:
         rate = float(rate_hz)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise SplineError(f"rate_hz must be a number, got {rate_hz!r}") from None
+        raise TrajectoryError(f"rate_hz must be a number [Hz], got {rate_hz!r}") from None
     if not math.isfinite(rate) or rate <= 0:
-        raise SplineError(f"rate_hz must be finite and > 0 [Hz], got {rate_hz!r}")
+        raise TrajectoryError(f"rate_hz must be finite and > 0 [Hz], got {rate_hz!r}")
     return rate
 
 
-def sample_times(duration: float, rate_hz: float) -> FloatArray:
-    """The uniform sample grid of a trajectory of length ``duration`` at ``rate_hz``.
+def sample_times(duration: float, rate_hz: float, *, ends_at_rest: bool = True) -> FloatArray:
+    """The fixed-rate sample grid of a trajectory of length ``duration``.
 
-    The rule: ``K = floor(duration * rate_hz)``; the times are ``k / rate_hz`` for
-    ``k = 0..K``, then ``duration`` itself is appended unless the last of them already is
-    ``duration``. So there are ``K + 1`` samples when ``duration * rate_hz`` is an integer
-    and ``K + 2`` otherwise; every step is ``1 / rate_hz`` except the last, which is at most
-    that, and the last sample is exactly ``duration``. (A last grid point within a millionth
-    of a period of ``duration`` is floating-point noise: it is replaced by ``duration``.)
+    Every time is ``k / rate_hz`` (computed so, bit for bit), ``k = 0..K``, with ``K`` the
+    smallest integer such that ``K / rate_hz >= duration``: the last sample is the first
+    grid time at or after the end, where a trajectory that ends at rest holds its rest
+    state. A trajectory that does not end at rest cannot be held (what follows T is the
+    next motion's business, not this one's): its grid stops at the last ``k / rate_hz < T``
+    and ``duration`` itself is the last sample, the only one off the grid.
 
     Args:
         duration: T > 0 [s].
         rate_hz: sampling rate, finite and > 0 [Hz].
+        ends_at_rest: whether the trajectory ends at rest (see above).
 
     Returns:
-        Sample times (N,) [s], strictly increasing, from 0 to ``duration``.
+        Sample times (N,) [s], strictly increasing, from 0.
 
     Raises:
-        SplineError: ``rate_hz`` or ``duration`` is not finite and positive.
+        TrajectoryError: ``rate_hz`` or ``duration`` is not finite and positive, or the grid
+            would hold more than 50 million samples.
     """
     rate = _check_rate(rate_hz)
     total = float(duration)
     if not math.isfinite(total) or total <= 0:
-        raise SplineError(f"duration must be finite and > 0 [s], got {duration!r}")
-    count = math.floor(total * rate)
-    if count > 50_000_000:
-        raise SplineError(
-            f"{count + 1} samples ({total} s at {rate} Hz) is too many; lower rate_hz"
+        raise TrajectoryError(f"duration must be finite and > 0 [s], got {duration!r}")
+    if total * rate > _MAX_SAMPLES:
+        raise TrajectoryError(
+            f"{total:.6g} s at {rate:.6g} Hz is more than {_MAX_SAMPLES} samples; lower rate_hz"
         )
+    count = math.ceil(total * rate)  # K; the division below rounds, so settle K exactly
+    while count / rate < total:
+        count += 1
+    while count > 0 and (count - 1) / rate >= total:
+        count -= 1
     times = np.arange(count + 1, dtype=float) / rate
-    times = np.minimum(times, total)  # floor(T * rate) / rate may round above T
-    if total - times[-1] > _MERGE_FRACTION / rate:
-        times = np.append(times, total)
-    else:
+    if not ends_at_rest and times[-1] != total:
         times[-1] = total
     return times
 
@@ -181,46 +173,57 @@ class Trajectory:
 
     Args:
         spline: a :class:`~hstraj.spline.piecewise.PiecewisePolynomial` (or an object with
-            the same interface: callable ``(t (N,), order) -> (N, n_joints)``, attributes
-            ``degree``, ``via_times``, ``duration``; optionally ``to_bspline()``).
+            the same interface: callable ``(t (N,), order) -> (N, n_joints)`` on [0, T],
+            attributes ``degree``, ``via_times``, ``duration`` and, optionally,
+            ``ends_at_rest``, ``to_bspline()``).
         joint_names: names of the joints, one per spline column, unique, non-empty.
 
     Raises:
-        SplineError: the spline lacks the interface, or the names do not match it.
+        TrajectoryError: the spline lacks the interface, or the names do not match it.
     """
 
     def __init__(self, spline: _SplineLike, joint_names: Sequence[str]) -> None:
         for attr in ("degree", "via_times", "duration"):
             if not hasattr(spline, attr):
-                raise SplineError(
+                raise TrajectoryError(
                     f"the spline has no '{attr}'; pass a hstraj.spline.piecewise."
                     "PiecewisePolynomial (hstraj.interpolate builds one)"
                 )
         if not callable(spline):
-            raise SplineError("the spline is not callable as spline(t, order)")
+            raise TrajectoryError("the spline is not callable as spline(t, order)")
         duration = float(spline.duration)
         if not math.isfinite(duration) or duration <= 0:
-            raise SplineError(f"the spline duration must be finite and > 0 [s], got {duration}")
+            raise TrajectoryError(
+                f"the spline duration must be finite and > 0 [s], got {duration:.6g}"
+            )
         if isinstance(joint_names, str):
-            raise SplineError("joint_names must be a sequence of names, not one string")
+            raise TrajectoryError("joint_names must be a sequence of names, not one string")
         names = tuple(joint_names)
         for name in names:
             if not isinstance(name, str) or not name:
-                raise SplineError(f"every joint name must be a non-empty string, got {name!r}")
+                raise TrajectoryError(
+                    f"every joint name must be a non-empty string, got {name!r}"
+                )
         if len(set(names)) != len(names):
             dupes = sorted({n for n in names if names.count(n) > 1})
-            raise SplineError(f"joint names must be unique; repeated: {', '.join(dupes)}")
+            raise TrajectoryError(f"joint names must be unique; repeated: {', '.join(dupes)}")
         self._spline = spline
         self._duration = duration
-        first = np.asarray(spline(np.array([0.0]), 0), dtype=float)
-        if first.ndim != 2 or first.shape[0] != 1:
-            raise SplineError(f"spline(t (1,), 0) must have shape (1, n_joints), got {first.shape}")
-        if first.shape[1] != len(names):
-            raise SplineError(
-                f"the spline has {first.shape[1]} joints but {len(names)} joint names were given"
+        ends = np.asarray(spline(np.array([0.0, duration]), 0), dtype=float)
+        if ends.ndim != 2 or ends.shape[0] != 2:
+            raise TrajectoryError(
+                f"spline(t (2,), 0) must have shape (2, n_joints), got {ends.shape}"
+            )
+        if ends.shape[1] != len(names):
+            raise TrajectoryError(
+                f"the spline has {ends.shape[1]} joints but {len(names)} joint names were given"
             )
         self._names = names
         self._via_times = _frozen(spline.via_times)
+        self._end_position = _frozen(ends[1])
+        self._ends_at_rest = bool(
+            getattr(spline, "ends_at_rest", getattr(spline, "rest_to_rest", False))
+        )
 
     def __repr__(self) -> str:
         return (
@@ -230,7 +233,7 @@ class Trajectory:
 
     @property
     def spline(self) -> _SplineLike:
-        """The underlying joint spline."""
+        """The underlying joint spline (piecewise-polynomial form)."""
         return self._spline
 
     @property
@@ -254,6 +257,11 @@ class Trajectory:
         return self._duration
 
     @property
+    def ends_at_rest(self) -> bool:
+        """Whether the trajectory ends at rest (then it holds its end position after T)."""
+        return self._ends_at_rest
+
+    @property
     def via_times(self) -> FloatArray:
         """Times at which the trajectory passes the via points (n_via,) [s]."""
         return self._via_times
@@ -267,41 +275,86 @@ class Trajectory:
     def __call__(self, t: float | ArrayLike, order: int = 0) -> FloatArray:
         """Evaluate the trajectory or one of its derivatives.
 
+        The end time T always works: times within 1e-12 max(T, 1 s) of 0 or T are taken as
+        0 or T. After T, a trajectory that ends at rest (:attr:`ends_at_rest`) is in its
+        rest state: its end position, zero velocity, acceleration and jerk (a controller
+        streaming past the end holds the robot still). One that does not end at rest
+        raises there, as does any time before 0.
+
         Args:
-            t: time or times in [0, T] [s]; a scalar gives one row.
+            t: a time or a 1-D array of times >= 0 [s].
             order: derivative order (0 position, 1 velocity, 2 acceleration, 3 jerk, ...).
 
         Returns:
-            (N, n_joints) [rad/s^order].
+            (n_joints,) for a scalar ``t``, (N, n_joints) for an array [rad/s^order].
 
         Raises:
-            SplineError: ``t`` is not finite, outside [0, T], not 0-D or 1-D, or ``order``
-                is not a non-negative integer.
+            TrajectoryError: ``t`` is not finite, not 0-D or 1-D, before 0 or (for a
+                trajectory that does not end at rest) after T; or ``order`` is not a
+                non-negative integer.
         """
-        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
-            raise SplineError(f"order must be a non-negative integer, got {order!r}")
-        times = np.atleast_1d(np.asarray(t, dtype=float))
+        if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < 0:
+            raise TrajectoryError(f"order must be a non-negative integer, got {order!r}")
+        try:
+            times = np.asarray(t, dtype=float)
+        except (TypeError, ValueError):
+            raise TrajectoryError(f"t must be a time or an array of times [s], got {t!r}") from None
+        scalar = times.ndim == 0
+        times = np.atleast_1d(times)
         if times.ndim != 1:
-            raise SplineError(f"t must be a scalar or a 1-D array, got shape {times.shape}")
-        if not np.all(np.isfinite(times)):
-            raise SplineError("t must be finite (no NaN or inf)")
-        if times.size and (times.min() < 0.0 or times.max() > self._duration):
-            raise SplineError(
-                f"t must lie in [0, T] = [0, {self._duration!r}] s; got "
-                f"[{times.min()!r}, {times.max()!r}]"
-            )
-        values = np.asarray(self._spline(times, int(order)), dtype=float)
+            raise TrajectoryError(f"t must be a scalar or a 1-D array, got shape {times.shape}")
+        past = self._check_times(times)
+        inside = np.clip(times, 0.0, self._duration)
+        values = np.asarray(self._spline(inside, int(order)), dtype=float)
         if values.shape != (times.size, self.n_joints):
-            raise SplineError(
+            raise TrajectoryError(
                 f"the spline returned shape {values.shape}, expected {(times.size, self.n_joints)}"
             )
-        return values
+        if past is not None:
+            values[past] = self._end_position if order == 0 else 0.0
+        return values[0] if scalar else values
+
+    def _check_times(self, times: FloatArray) -> NDArray[np.bool_] | None:
+        """Raise for times outside the domain; return the mask of rest times after T, if any."""
+        if times.size == 0:
+            return None
+        lo, hi = float(np.min(times)), float(np.max(times))  # NaN if any is NaN
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise TrajectoryError("t must be finite (no NaN or inf) [s]")
+        tol = _END_RTOL * max(self._duration, 1.0)
+        if lo < -tol:
+            raise TrajectoryError(
+                f"t = {lo:.9g} s is before the start of the trajectory (t = 0); times are >= 0"
+            )
+        if hi <= self._duration + tol:
+            return None
+        if not self._ends_at_rest:
+            raise TrajectoryError(
+                f"t = {hi:.9g} s is past the end of the trajectory (T = {self._duration:.9g} s), "
+                "which does not end at rest: evaluate within [0, T]"
+            )
+        return times > self._duration + tol
+
+    def at_time(self, t: float | ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Position, velocity and acceleration at ``t``, as ruckig's ``Trajectory.at_time``.
+
+        Args:
+            t: a time or a 1-D array of times [s] (the domain of :meth:`__call__`).
+
+        Returns:
+            (position [rad], velocity [rad/s], acceleration [rad/s^2]), each (n_joints,) for a
+            scalar ``t`` and (N, n_joints) for an array.
+
+        Raises:
+            TrajectoryError: as :meth:`__call__`.
+        """
+        return self(t, 0), self(t, 1), self(t, 2)
 
     def sample(self, rate_hz: float) -> Samples:
-        """Sample position, velocity, acceleration and jerk uniformly from 0 to T.
+        """Sample position, velocity, acceleration and jerk on the grid ``k / rate_hz``.
 
-        The grid is :func:`sample_times`: ``k / rate_hz`` for ``k = 0..floor(T * rate_hz)``
-        plus T itself when it is not already on the grid.
+        The grid is :func:`sample_times`: from 0 to the first grid time >= T, which holds the
+        rest state; a trajectory that does not end at rest ends on T itself instead.
 
         Args:
             rate_hz: sampling rate, finite and > 0 [Hz].
@@ -310,143 +363,103 @@ class Trajectory:
             The samples.
 
         Raises:
-            SplineError: ``rate_hz`` is not finite and > 0.
+            TrajectoryError: ``rate_hz`` is not finite and > 0, or the spline gives
+                non-finite values.
         """
-        times = sample_times(self._duration, rate_hz)
+        times = sample_times(self._duration, rate_hz, ends_at_rest=self._ends_at_rest)
         values = [self(times, order) for order in range(4)]
         for order, arr in enumerate(values):
             if not np.all(np.isfinite(arr)):
-                raise SplineError(f"the spline gave non-finite values for derivative {order}")
+                raise TrajectoryError(f"the spline gave non-finite values for derivative {order}")
         return Samples(times, *values)
 
     # -- export ------------------------------------------------------------------------
 
     def csv_text(self, rate_hz: float = 250.0) -> str:
         """The CSV export as a string (see :meth:`to_csv`)."""
-        samples = self.sample(rate_hz)
-        buffer = io.StringIO()
-        writer = csv.writer(buffer, lineterminator="\n")
-        writer.writerow(
-            ["time"] + [name + suffix for name in self._names for suffix in CSV_SUFFIXES]
-        )
-        # (N, n_joints, 4) -> (N, 4 * n_joints): joint-major, then pos/vel/acc/jerk
-        block = np.stack(
-            [samples.position, samples.velocity, samples.acceleration, samples.jerk], axis=2
-        ).reshape(samples.n_samples, -1)
-        table = np.column_stack([samples.time, block])
-        for row in table.tolist():
-            writer.writerow([repr(value) for value in row])
-        return buffer.getvalue()
+        return export.csv_text(self.sample(rate_hz), self._names)
 
     def to_csv(self, path: str | os.PathLike[str], rate_hz: float = 250.0) -> Path:
         """Write the samples to a CSV file (atomically).
 
         Columns: ``time`` [s], then for each joint ``J``: ``J_pos`` [rad], ``J_vel``
         [rad/s], ``J_acc`` [rad/s^2], ``J_jerk`` [rad/s^3]. Names are quoted by the csv
-        module where needed; numbers are shortest round-trip ``repr`` floats.
+        module where needed; numbers are shortest round-trip ``repr`` floats. One row per
+        grid time ``k / rate_hz`` (:func:`sample_times`).
 
         Args:
             path: the file to write.
-            rate_hz: sampling rate [Hz] (grid: :func:`sample_times`).
+            rate_hz: sampling rate [Hz].
 
         Returns:
             ``path`` as a Path.
 
         Raises:
-            SplineError: bad ``rate_hz``.
+            TrajectoryError: bad ``rate_hz``.
             OutputError: the file cannot be written.
         """
         return atomic_write_text(path, self.csv_text(rate_hz))
+    def json_document(
+        self, rate_hz: float = 250.0, effort: ArrayLike | None = None
+    ) -> dict[str, Any]:
+        """The JSON export as a dictionary: the message's fields (see :meth:`to_json`)."""
+        return export.joint_trajectory_document(self.sample(rate_hz), self._names, effort)
 
-    def json_document(self, rate_hz: float = 250.0) -> dict[str, Any]:
-        """The JSON export as a dictionary (see :meth:`to_json`)."""
-        samples = self.sample(rate_hz)
-        points = []
-        for k, t in enumerate(samples.time.tolist()):
-            sec, nanosec = _ros_duration(t)
-            points.append(
-                {
-                    "positions": samples.position[k].tolist(),
-                    "velocities": samples.velocity[k].tolist(),
-                    "accelerations": samples.acceleration[k].tolist(),
-                    "effort": [],
-                    "time_from_start": {"sec": sec, "nanosec": nanosec},
-                }
-            )
-        return {
-            "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
-            "joint_names": list(self._names),
-            "points": points,
-            "hstraj": {
-                "format_version": JSON_FORMAT_VERSION,
-                "units": {
-                    "time": "s",
-                    "position": "rad",
-                    "velocity": "rad/s",
-                    "acceleration": "rad/s^2",
-                    "jerk": "rad/s^3",
-                },
-                "degree": self.degree,
-                "duration": self._duration,
-                "rate_hz": float(rate_hz),
-                "via_times": self._via_times.tolist(),
-                "via_points": self.via_points.tolist(),
-                "time": samples.time.tolist(),
-                "jerks": samples.jerk.tolist(),
-            },
-        }
+    def to_json(
+        self,
+        path: str | os.PathLike[str],
+        rate_hz: float = 250.0,
+        effort: ArrayLike | None = None,
+    ) -> Path:
+        """Write the samples as a ROS 2 ``trajectory_msgs/msg/JointTrajectory`` (atomically).
 
-    def to_json(self, path: str | os.PathLike[str], rate_hz: float = 250.0) -> Path:
-        """Write the samples as a ROS ``trajectory_msgs/JointTrajectory`` in JSON (atomically).
-
-        The top-level keys ``header``, ``joint_names`` and ``points`` are exactly the
-        message's fields (ROS 2 names; ``header.stamp`` zero means "start on receipt"),
-        so ``{k: doc[k] for k in ("header", "joint_names", "points")}`` can be handed to
-        ``rosidl_runtime_py.set_message_fields``. Each point has ``positions`` [rad],
-        ``velocities`` [rad/s], ``accelerations`` [rad/s^2], ``effort`` (empty) and
-        ``time_from_start`` ``{"sec", "nanosec"}`` (the time rounded to the nearest
-        nanosecond, ``0 <= nanosec < 1e9``).
-
-        What the message cannot hold is in the extra top-level key ``hstraj``:
-        ``format_version``, ``units``, ``degree``, ``duration`` [s], ``rate_hz``,
-        ``via_times`` (n_via,) [s], ``via_points`` (n_via, n_joints) [rad], ``time`` (N,)
-        [s] (the exact sample times as floats) and ``jerks`` (N, n_joints) [rad/s^3] (the
-        jerk at each point, in point order).
+        The document is exactly the message: ``header`` (``stamp`` zero, "start on
+        receipt"; ``frame_id`` empty), ``joint_names`` and ``points``, each point with
+        ``positions`` [rad], ``velocities`` [rad/s], ``accelerations`` [rad/s^2], ``effort``
+        [N m or N] (empty unless given) and ``time_from_start`` ``{"sec", "nanosec"}`` (the
+        grid time ``k / rate_hz`` rounded to the nanosecond). It fills a message as it is
+        (``rosidl_runtime_py.set_message_fields``, rosbags' classes). The jerk is in the
+        CSV; the spline, its B-spline form and the grid are in ``result.json``
+        (:meth:`to_dict`).
 
         Args:
             path: the file to write.
             rate_hz: sampling rate [Hz] (grid: :func:`sample_times`).
+            effort: joint efforts (torques, forces) at the samples (N, n_joints), N the
+                number of samples of :meth:`sample` at ``rate_hz``; None: empty.
 
         Returns:
             ``path`` as a Path.
 
         Raises:
-            SplineError: bad ``rate_hz``.
+            TrajectoryError: bad ``rate_hz`` or ``effort``.
             OutputError: the file cannot be written.
         """
-        try:
-            text = json.dumps(self.json_document(rate_hz), allow_nan=False)
-        except ValueError as exc:  # pragma: no cover - sample() already rejects non-finite
-            raise OutputError(f"cannot write '{path}': {exc}") from exc
+        text = json.dumps(self.json_document(rate_hz, effort), allow_nan=False)
         return atomic_write_text(path, text + "\n")
 
-    def to_dict(self) -> dict[str, Any]:
+    def to_dict(self, rate_hz: float | None = None) -> dict[str, Any]:
         """What ``result.json`` says of the trajectory (JSON-ready; radians and seconds).
 
         ``bspline`` holds the paper's clamped B-spline, so that
         ``scipy.interpolate.BSpline(knots, control_points, degree)`` rebuilds the trajectory
-        without hstraj.
+        without hstraj; ``samples`` (with ``rate_hz``) describes the grid of the exports.
+
+        Args:
+            rate_hz: the rate of the exported samples [Hz], or None for no ``samples`` block.
 
         Returns:
-            ``joint_names``, ``degree``, ``duration`` [s], ``via_times`` (n_via,) [s] and,
-            when the spline has a B-spline form, ``bspline`` {``degree``, ``knots``
-            (n_ctrl + degree + 1,) [s], ``control_points`` (n_ctrl, n_joints) [rad]}.
+            ``joint_names``, ``degree``, ``duration`` [s], ``via_times`` (n_via,) [s],
+            ``ends_at_rest``, ``bspline`` {``degree``, ``knots``, ``control_points``}
+            (when the spline has a B-spline form) and ``samples`` {``rate_hz``, ``count``,
+            ``last_time``, ``grid``}.
         """
         doc: dict[str, Any] = {
             "joint_names": list(self._names),
             "degree": self.degree,
             "duration": self._duration,
             "via_times": self._via_times.tolist(),
+            "ends_at_rest": self._ends_at_rest,
         }
         to_bspline = getattr(self._spline, "to_bspline", None)
         if to_bspline is not None:
@@ -456,126 +469,13 @@ class Trajectory:
                 "knots": np.asarray(form.knots, dtype=float).tolist(),
                 "control_points": np.asarray(form.control_points, dtype=float).tolist(),
             }
+        if rate_hz is not None:
+            times = sample_times(self._duration, rate_hz, ends_at_rest=self._ends_at_rest)
+            doc["samples"] = {
+                "rate_hz": float(rate_hz),
+                "count": int(times.size),
+                "last_time": float(times[-1]),
+                "grid": "time = k / rate_hz, k = 0 .. count - 1"
+                + ("; after T the rest state" if self._ends_at_rest else "; the last is T"),
+            }
         return doc
-
-
-def _ros_duration(t: float) -> tuple[int, int]:
-    """Split ``t`` [s] >= 0 into ROS ``builtin_interfaces/Duration`` sec and nanosec."""
-    total_ns = round(t * 1e9)
-    sec, nanosec = divmod(int(total_ns), 1_000_000_000)
-    return sec, nanosec
-
-
-@dataclass(frozen=True)
-class TrajectoryData:
-    """A trajectory read back from an export.
-
-    Attributes:
-        joint_names: joint names, in column order.
-        samples: the sampled values.
-        via_times: via times (n_via,) [s] (JSON only; None from CSV).
-        degree: spline degree (JSON only; None from CSV).
-    """
-
-    joint_names: tuple[str, ...]
-    samples: Samples
-    via_times: FloatArray | None = None
-    degree: int | None = None
-
-
-def read_csv(path: str | os.PathLike[str]) -> TrajectoryData:
-    """Read a CSV written by :meth:`Trajectory.to_csv`.
-
-    Args:
-        path: the CSV file.
-
-    Returns:
-        The joint names and samples.
-
-    Raises:
-        OutputError: the file cannot be read or is not an hstraj trajectory CSV.
-    """
-    try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = list(csv.reader(handle))
-    except OSError as exc:
-        raise OutputError(f"cannot read '{path}': {exc.strerror or exc}") from exc
-    if not rows or not rows[0] or rows[0][0] != "time" or (len(rows[0]) - 1) % 4:
-        raise OutputError(f"'{path}' is not an hstraj CSV: the header must be time, J_pos, ...")
-    header = rows[0][1:]
-    names = []
-    for j in range(0, len(header), 4):
-        group = header[j : j + 4]
-        name = group[0][: -len(CSV_SUFFIXES[0])]
-        if [name + s for s in CSV_SUFFIXES] != group:
-            raise OutputError(f"'{path}': columns {group} are not J_pos, J_vel, J_acc, J_jerk")
-        names.append(name)
-    try:
-        table = np.array([[float(x) for x in row] for row in rows[1:]], dtype=float)
-    except ValueError as exc:
-        raise OutputError(f"'{path}': a value is not a number: {exc}") from exc
-    if table.ndim != 2 or table.shape[0] == 0 or table.shape[1] != len(rows[0]):
-        raise OutputError(f"'{path}': every row must have {len(rows[0])} numbers")
-    block = table[:, 1:].reshape(table.shape[0], len(names), 4)
-    samples = Samples(table[:, 0], *(block[:, :, i] for i in range(4)))
-    return TrajectoryData(tuple(names), samples)
-
-
-def read_json(path: str | os.PathLike[str]) -> TrajectoryData:
-    """Read a JSON written by :meth:`Trajectory.to_json`.
-
-    Times come from ``hstraj.time`` (exact floats); a plain ROS message without the
-    ``hstraj`` block is read too, with times from ``time_from_start`` and zero jerk.
-
-    Args:
-        path: the JSON file.
-
-    Returns:
-        The joint names, samples, and (from the ``hstraj`` block) via times and degree.
-
-    Raises:
-        OutputError: the file cannot be read or does not have the JointTrajectory shape.
-    """
-    try:
-        with open(path, encoding="utf-8") as handle:
-            doc = json.load(handle)
-    except OSError as exc:
-        raise OutputError(f"cannot read '{path}': {exc.strerror or exc}") from exc
-    except json.JSONDecodeError as exc:
-        raise OutputError(f"'{path}' is not valid JSON: {exc}") from exc
-    try:
-        names = tuple(doc["joint_names"])
-        points = doc["points"]
-        extra = doc.get("hstraj", {})
-        position = np.array([p["positions"] for p in points], dtype=float)
-        velocity = np.array([p["velocities"] for p in points], dtype=float)
-        acceleration = np.array([p["accelerations"] for p in points], dtype=float)
-        if "time" in extra:
-            time = np.array(extra["time"], dtype=float)
-        else:
-            time = np.array(
-                [
-                    p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"]
-                    for p in points
-                ],
-                dtype=float,
-            )
-        if "jerks" in extra:
-            jerk = np.array(extra["jerks"], dtype=float)
-        else:
-            jerk = np.zeros_like(position)
-        via = extra.get("via_times")
-        degree = extra.get("degree")
-        samples = Samples(time, position, velocity, acceleration, jerk)
-    except (KeyError, TypeError, ValueError, AttributeError, SplineError) as exc:
-        raise OutputError(f"'{path}' does not have the JointTrajectory shape: {exc}") from exc
-    if samples.n_joints != len(names):
-        raise OutputError(
-            f"'{path}': {len(names)} joint names but {samples.n_joints} values per point"
-        )
-    return TrajectoryData(
-        names,
-        samples,
-        None if via is None else _frozen(via),
-        None if degree is None else int(degree),
-    )

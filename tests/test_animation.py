@@ -133,7 +133,7 @@ def test_animation_keys_cover_every_visual_in_real_time(page, robot, traj):
         assert set(tracks) == {".position", ".quaternion"}
         keys = [k["time"] / clip["fps"] for k in tracks[".position"]["keys"]]
         np.testing.assert_allclose(keys, times, atol=1e-12)
-        assert keys[-1] == pytest.approx(traj.duration, abs=1e-12)
+        assert keys[-1] >= traj.duration > keys[-2]  # the last frame holds the end pose
         quats = np.array([k["value"] for k in tracks[".quaternion"]["keys"]])
         np.testing.assert_allclose(np.linalg.norm(quats, axis=1), 1.0, atol=1e-9)
     # the robot moves: some visual travels far between the first and last key

@@ -13,14 +13,15 @@ import pytest
 
 from hstraj.cli import main
 from hstraj.io.case import bundled_case_path
-from hstraj.trajectory import read_csv, read_json
+from hstraj.io.export import read_csv, read_json
 
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("plan")
     code = main(["plan", str(bundled_case_path()), "--max-evals", "1500", "--seed", "4",
-                 "--out", str(out), "--quiet", "--rate", "200"])
+                 "--out", str(out), "--quiet", "--rate", "200",
+                 "--bag", str(out.parent / f"{out.name}-bag")])
     assert code == 0
     return out, json.loads((out / "result.json").read_text())
 
@@ -53,8 +54,8 @@ def test_csv_samples_reproduce_the_peaks(planned: tuple[Path, dict]) -> None:
                                                    "joint_1_jerk"]
     data = read_csv(out / "trajectory.csv").samples
     t = data.time
-    assert t[0] == 0.0 and abs(t[-1] - res["total_time"]) < 1e-12
-    np.testing.assert_allclose(np.diff(t)[:-1], 1 / 200, rtol=1e-9)
+    np.testing.assert_array_equal(t, np.arange(t.size) / 200.0)  # every row on the 200 Hz grid
+    assert t[-1] >= res["total_time"] > t[-2]  # the last: the first grid time >= T
     lim = res["limits"]
     for arr, key in ((data.velocity, "velocity"), (data.acceleration, "acceleration"),
                      (data.jerk, "jerk")):
@@ -72,14 +73,15 @@ def test_json_matches_csv(planned: tuple[Path, dict]) -> None:
     out, res = planned
     j = read_json(out / "trajectory.json").samples
     c = read_csv(out / "trajectory.csv").samples
-    np.testing.assert_array_equal(j.time, c.time)
+    np.testing.assert_allclose(j.time, c.time, rtol=0, atol=0.5e-9)  # stamps: nanoseconds
     np.testing.assert_array_equal(j.position, c.position)
     raw = json.loads((out / "trajectory.json").read_text())
     assert raw["joint_names"] == res["joint_names"]
     p = raw["points"][-1]
     assert set(p) >= {"positions", "velocities", "accelerations", "time_from_start"}
     tfs = p["time_from_start"]
-    assert abs(tfs["sec"] + tfs["nanosec"] * 1e-9 - res["total_time"]) < 1e-9
+    assert tfs["sec"] * 10**9 + tfs["nanosec"] == round(c.time[-1] * 1e9)
+    assert 0 <= c.time[-1] - res["total_time"] < 1 / 200
 
 
 def test_demo_writes_both_degrees_and_comparison(tmp_path: Path) -> None:
@@ -140,3 +142,45 @@ def test_result_json_rebuilds_the_trajectory_with_scipy_alone(planned: tuple[Pat
     for order, arr in enumerate((data.position, data.velocity, data.acceleration, data.jerk)):
         np.testing.assert_allclose(spline(data.time[inside], nu=order), arr[inside], rtol=0,
                                    atol=1e-10 * max(1.0, np.abs(arr).max()))
+    samples = res["trajectory"]["samples"]
+    assert samples["rate_hz"] == 200.0 and samples["count"] == data.n_samples
+    assert samples["last_time"] == data.time[-1]
+
+
+def test_trajectory_json_is_only_the_ros_message(planned: tuple[Path, dict]) -> None:
+    out, _ = planned
+    raw = json.loads((out / "trajectory.json").read_text())
+    assert set(raw) == {"header", "joint_names", "points"}
+
+
+def test_plan_writes_a_ros2_bag_on_request(planned: tuple[Path, dict]) -> None:
+    rosbag2 = pytest.importorskip("rosbags.rosbag2")
+    from rosbags.typesys import Stores, get_typestore
+
+    out, _ = planned
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    msgtype = "trajectory_msgs/msg/JointTrajectory"
+    with rosbag2.Reader(out.parent / f"{out.name}-bag") as reader:
+        (conn,) = reader.connections
+        assert conn.msgtype == msgtype and conn.topic == "/joint_trajectory"
+        (msg,) = [store.deserialize_cdr(raw, msgtype) for _, _, raw in reader.messages()]
+    raw = json.loads((out / "trajectory.json").read_text())
+    assert list(msg.joint_names) == raw["joint_names"]
+    assert len(msg.points) == len(raw["points"])
+    for key in ("positions", "velocities", "accelerations"):
+        np.testing.assert_array_equal([getattr(p, key) for p in msg.points],
+                                      [p[key] for p in raw["points"]])
+    last = msg.points[-1].time_from_start
+    assert (last.sec, last.nanosec) == (raw["points"][-1]["time_from_start"]["sec"],
+                                        raw["points"][-1]["time_from_start"]["nanosec"])
+
+
+def test_plan_refuses_an_existing_bag_folder_before_planning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "bag").mkdir()
+    code = main(["plan", str(bundled_case_path()), "--out", str(tmp_path / "out"), "--quiet",
+                 "--bag", str(tmp_path / "bag")])
+    err = capsys.readouterr().err
+    assert code == 2 and "bag folder" in err and "exists" in err and err.count("\n") == 1
+    assert not (tmp_path / "out" / "result.json").exists()

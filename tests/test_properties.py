@@ -449,7 +449,7 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     assert math.isfinite(result.total_time)
     np.testing.assert_allclose(vt, np.concatenate(([0.0], np.cumsum(dt))), rtol=1e-12, atol=0)
     assert result.total_time == pytest.approx(dt.sum(), rel=1e-12)
-    assert result.trajectory.duration == pytest.approx(result.total_time, rel=1e-12)
+    assert result.trajectory.duration == result.total_time  # to the bit (issue 12 item 2)
     for r in result.peak_ratio.values():
         assert np.all(np.isfinite(r))
     # the optimizer's budget ends the run (plus the planner's few set-up and final checks)
@@ -465,20 +465,38 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     assert np.abs(at_via - q).max() <= VIA_TOL
     with tempfile.TemporaryDirectory() as tmp:
         exported, doc = read_back(result, Path(tmp))
-    np.testing.assert_allclose(doc["hstraj"]["via_times"], vt, rtol=0, atol=1e-12)
-    assert np.abs(np.array(doc["hstraj"]["via_points"]) - q).max() <= VIA_TOL
+    assert set(doc) == {"header", "joint_names", "points"}  # a pure JointTrajectory
     assert doc["joint_names"] == list(result.joint_names)
+    np.testing.assert_array_equal([pt["positions"] for pt in doc["points"]], exported.position)
+    # result.json's B-spline, rebuilt by scipy alone, passes through the via points
+    form = result.to_dict()["trajectory"]
+    np.testing.assert_allclose(form["via_times"], vt, rtol=0, atol=1e-12)
+    bspline = BSpline(np.array(form["bspline"]["knots"]),
+                      np.array(form["bspline"]["control_points"]), degree)
+    assert np.abs(bspline(vt) - q).max() <= VIA_TOL
 
+    # -- the grid: k / rate up to the first grid time >= T, which holds the rest state
+    t = exported.time
+    T = result.total_time
+    np.testing.assert_array_equal(t, np.arange(t.size) / (SAMPLES / T))
+    assert t[-1] >= T > t[-2]
+    if t[-1] > T:
+        assert np.abs(exported.position[-1] - q[-1]).max() <= VIA_TOL
+        for held in (exported.velocity, exported.acceleration, exported.jerk):
+            assert np.all(held[-1] == 0.0)
+    inside = t <= T
     t, p, v, a, j = (
-        exported.time, exported.position, exported.velocity, exported.acceleration, exported.jerk
+        x[inside] for x in (t, exported.position, exported.velocity, exported.acceleration,
+                            exported.jerk)
     )
-    # The floating-point resolution of the float64 B-spline the samples come from: positions
+    # The floating-point resolution of the float64 spline the samples come from: positions
     # of size |q| carry a rounding of eps |q|, which the k-th derivative over the shortest
-    # interval amplifies by 1 / h^k; and its collocation solve loses digits when the intervals
-    # are very disparate (seen: 2e-9 rad for 1 ms beside 20 s, 5e-5 rad on a 250 rad swing for
-    # 1 ms beside 400 s; `test_export_accuracy_for_disparate_intervals`): about
-    # eps |q| ratio^1.5, amplified the same way. For ordinary timings both are < 1e-12
-    # relative. Sampled values are checked to this resolution; the exact peaks of the
+    # interval amplifies by 1 / h^k; and a solve loses digits when the intervals are very
+    # disparate (the B-spline collocation form, which the exports used before, lost 5e-5 rad
+    # on a 250 rad swing for 1 ms beside 400 s; the Hermite form they use now keeps 1e-9
+    # relative there, `test_export_accuracy_for_disparate_intervals`): the allowance
+    # eps |q| ratio^1.5, amplified the same way, stays as a bound. For ordinary timings both
+    # are < 1e-12 relative. Sampled values are checked to this resolution; the exact peaks of the
     # extended-precision rebuild are checked without any allowance.
     mag = 1.0 + max(np.abs(q).max(), np.abs(p).max())
     eps = np.finfo(float).eps
@@ -487,16 +505,20 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     one = 1.0 + RATIO_TOL
 
     # -- the exported samples, read back: the limits at every sample ...
-    assert t[0] == 0.0 and t[-1] == pytest.approx(result.total_time, rel=1e-12)
-    assert np.all(np.diff(t) > 0)
-    assert np.abs(p[0] - q[0]).max() <= VIA_TOL and np.abs(p[-1] - q[-1]).max() <= VIA_TOL
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+    assert np.abs(p[0] - q[0]).max() <= VIA_TOL
     for order, sampled in ((1, v), (2, a), (3, j)):
         bound = limit[order] * one + noise[order]
         assert np.all(np.abs(sampled) <= bound), (order, np.abs(sampled).max(axis=0) / bound)
     # rest to rest at both ends
-    assert np.all(np.abs(v[[0, -1]]) <= 1e-9 * lim.velocity + noise[1])
+    ends = result.trajectory(np.array([0.0, T]))
+    assert np.abs(ends - q[[0, -1]]).max() <= VIA_TOL
+    ends = [result.trajectory(np.array([0.0, T]), order) for order in (1, 2)]
+    assert np.all(np.abs(v[0]) <= 1e-9 * lim.velocity + noise[1])
+    assert np.all(np.abs(ends[0]) <= 1e-9 * lim.velocity + noise[1])
     if degree == 5:
-        assert np.all(np.abs(a[[0, -1]]) <= 1e-9 * lim.acceleration + noise[2])
+        assert np.all(np.abs(a[0]) <= 1e-9 * lim.acceleration + noise[2])
+        assert np.all(np.abs(ends[1]) <= 1e-9 * lim.acceleration + noise[2])
     # ... and between samples: a function whose derivative is bounded by L changes by at most
     # L h over a step h, and the trapezoid rule integrates it within L h^2 / 4.
     h = np.diff(t)[:, None]
@@ -657,7 +679,7 @@ def test_the_reference_is_not_the_code_under_test() -> None:
         result,
         intervals=fast,
         via_times=np.asarray(spline.via_times),
-        total_time=float(fast.sum()),
+        total_time=spline.duration,
         trajectory=Trajectory(spline, result.joint_names),
     )
     with pytest.raises(AssertionError):

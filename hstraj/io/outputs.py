@@ -13,6 +13,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from numpy.typing import ArrayLike
+
 from hstraj.errors import OutputError
 from hstraj.io.atomic import atomic_write_text
 
@@ -43,7 +45,14 @@ def prepare_out(out: Path) -> None:
 
 
 def write_outputs(
-    result: Any, out: Path, *, rate: float = DEFAULT_RATE, html: bool = True, plots: bool = True
+    result: Any,
+    out: Path,
+    *,
+    rate: float = DEFAULT_RATE,
+    html: bool = True,
+    plots: bool = True,
+    effort: ArrayLike | None = None,
+    bag: Path | None = None,
 ) -> list[Path]:
     """Write result.json, trajectory.csv/.json, profiles.png/.svg and animation.html.
 
@@ -51,6 +60,17 @@ def write_outputs(
     inside ``out`` and moved into ``out`` only once every one of them is complete, so a
     failure at any stage (a plot, the HTML export, an interrupt) leaves no file of this run
     behind.
+
+    Args:
+        result: the plan.
+        out: the output folder (see `prepare_out`).
+        rate: sample rate of trajectory.csv/.json and the bag [Hz].
+        html: write animation.html (when the result has a robot).
+        plots: write profiles.png/.svg.
+        effort: joint efforts at the samples (N, n_joints) [N m or N] for the ``effort`` of
+            trajectory.json and the bag, on the grid of ``result.trajectory.sample(rate)``;
+            None leaves them empty.
+        bag: also write a ROS 2 bag folder here (must not exist; see `hstraj.io.rosbag`).
 
     Returns:
         The paths written.
@@ -76,9 +96,11 @@ def write_outputs(
             f"cannot write into output folder {out}: {exc.strerror}; choose another with --out"
         ) from None
     try:
-        atomic_write_text(stage / "result.json", json.dumps(result.to_dict(), indent=2) + "\n")
+        doc = result.to_dict()
+        doc["trajectory"] = result.trajectory.to_dict(rate)  # with the grid of the exports
+        atomic_write_text(stage / "result.json", json.dumps(doc, indent=2) + "\n")
         result.trajectory.to_csv(stage / "trajectory.csv", rate)
-        result.trajectory.to_json(stage / "trajectory.json", rate)
+        result.trajectory.to_json(stage / "trajectory.json", rate, effort=effort)
         if plots:
             from hstraj.viz.plotting import plot_profiles
 
@@ -87,11 +109,17 @@ def write_outputs(
             from hstraj.viz.animation import export_result_html
 
             export_result_html(result, stage / "animation.html")
+        if bag is not None:
+            from hstraj.io.rosbag import write_bag
+
+            written_bag = write_bag(result.trajectory, bag, rate, effort=effort)
         for name in names:
             try:
                 os.replace(stage / name, out / name)
             except OSError as exc:
+                if bag is not None:  # all or nothing: the bag goes too
+                    shutil.rmtree(written_bag, ignore_errors=True)
                 raise OutputError(f"cannot write '{out / name}': {exc.strerror}") from None
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    return [out / name for name in names]
+    return [out / name for name in names] + ([] if bag is None else [Path(bag)])

@@ -398,7 +398,7 @@ def build_html(
     geometry, geometry_note = _drawn_geometry(robot)
     _check_meshes(robot, geometry)
 
-    samples = trajectory.sample(rate)  # k / fps, plus T: the last key is exactly at T
+    samples = trajectory.sample(rate)  # k / fps up to the first >= T (holding the rest state)
     q_frames = samples.position[:, order]
     scene = _Scene(robot, geometry, draw_joints=len(geometry.geometryObjects) == 0)
     vis = scene.vis
