@@ -118,6 +118,8 @@ class Samples:
 
 
 def _check_rate(rate_hz: object) -> float:
+    if isinstance(rate_hz, bool):
+        raise TrajectoryError(f"rate_hz must be a number [Hz], got {rate_hz!r}")
     try:
         rate = float(rate_hz)  # type: ignore[arg-type]
     except (TypeError, ValueError):
@@ -295,10 +297,12 @@ class Trajectory:
         """
         if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < 0:
             raise TrajectoryError(f"order must be a non-negative integer, got {order!r}")
-        try:
-            times = np.asarray(t, dtype=float)
-        except (TypeError, ValueError):
-            raise TrajectoryError(f"t must be a time or an array of times [s], got {t!r}") from None
+        raw = np.asarray(t)
+        if raw.dtype.kind not in "iuf":  # no strings, booleans, complex, objects
+            raise TrajectoryError(
+                f"t must be a time or an array of times [s], got {raw.dtype.name} values"
+            )
+        times = raw.astype(float)
         scalar = times.ndim == 0
         times = np.atleast_1d(times)
         if times.ndim != 1:

@@ -39,6 +39,7 @@ from hstraj.errors import (
     PlanningError,
     RobotError,
     SplineError,
+    TrajectoryError,
 )
 from hstraj.io.outputs import write_outputs
 from hstraj.planner import plan_joints
@@ -447,7 +448,7 @@ def test_write_outputs_rate_zero_leaves_no_file(tmp_path: Path) -> None:
     result = _planned(tmp_path)
     out = tmp_path / "out"
     out.mkdir()
-    with pytest.raises(SplineError, match="rate_hz must be finite and > 0"):
+    with pytest.raises(TrajectoryError, match="rate_hz must be finite and > 0"):
         write_outputs(result, out, rate=0.0, html=False, plots=False)
     assert files_under(out) == []
 
@@ -486,7 +487,7 @@ API_ONLY: list[tuple[str, Callable[[Path], object], type[HstrajError], tuple[str
      ("jerk", "finite")),
     ("Limits of different lengths", lambda tmp: Limits([1.0, 1.0], [1.0], [1.0, 1.0]),
      CaseError, ("acceleration", "(2,)")),
-    ("to_csv rate 0", _to_csv_rate_zero, SplineError, ("rate_hz", "> 0")),
+    ("to_csv rate 0", _to_csv_rate_zero, TrajectoryError, ("rate_hz", "> 0")),
     ("load_robot missing URDF", lambda tmp: hstraj.load_robot(tmp / "none.urdf"), RobotError,
      ("none.urdf", "not found")),
     ("load_robot unknown example-robot-data",
