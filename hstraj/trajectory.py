@@ -277,11 +277,12 @@ class Trajectory:
     def __call__(self, t: float | ArrayLike, order: int = 0) -> FloatArray:
         """Evaluate the trajectory or one of its derivatives.
 
-        The end time T always works: times within 1e-12 max(T, 1 s) of 0 or T are taken as
-        0 or T. After T, a trajectory that ends at rest (:attr:`ends_at_rest`) is in its
-        rest state: its end position, zero velocity, acceleration and jerk (a controller
-        streaming past the end holds the robot still). One that does not end at rest
-        raises there, as does any time before 0.
+        The end time T always works. After T, a trajectory that ends at rest
+        (:attr:`ends_at_rest`) is in its rest state: its end position, zero velocity,
+        acceleration and jerk (a controller streaming past the end holds the robot still).
+        One that does not end at rest raises there, beyond 1e-12 max(T, 1 s) (the rounding
+        of a caller's own sum of the intervals, taken as T), as does any time before 0 by
+        more than that.
 
         Args:
             t: a time or a 1-D array of times >= 0 [s].
@@ -330,14 +331,14 @@ class Trajectory:
             raise TrajectoryError(
                 f"t = {lo:.9g} s is before the start of the trajectory (t = 0); times are >= 0"
             )
-        if hi <= self._duration + tol:
-            return None
-        if not self._ends_at_rest:
+        if self._ends_at_rest:  # any time after T, however close, is at rest
+            return times > self._duration if hi > self._duration else None
+        if hi > self._duration + tol:
             raise TrajectoryError(
                 f"t = {hi:.9g} s is past the end of the trajectory (T = {self._duration:.9g} s), "
                 "which does not end at rest: evaluate within [0, T]"
             )
-        return times > self._duration + tol
+        return None
 
     def at_time(self, t: float | ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Position, velocity and acceleration at ``t``, as ruckig's ``Trajectory.at_time``.

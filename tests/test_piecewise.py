@@ -121,6 +121,25 @@ def test_bspline_form_of_disparate_intervals_stays_accurate():
     assert np.abs(rebuilt - value).max() <= 1e-11 * (1.0 + np.abs(value).max())
 
 
+def test_bspline_form_next_to_many_short_intervals_stays_accurate():
+    """0.1 ms intervals beside 6 s ones (a tsqp timing the properties found): the rebuilt
+    B-spline stays within 1e-8 of the form in every derivative (blossoming on the longest
+    piece of each support gave 2e-5 on the jerk)."""
+    q = np.zeros((17, 3))
+    q[4, 2], q[6], q[7] = 2.0, 4.66360325e-04, -2.99953364
+    dt = np.array([9.56926608e-04, 1.17277450e-03, 2.23033265e-03, 4.46066115, 4.13433107,
+                   2.06812051e-03, 6.46036480, 5.55592301, 1.68880821e-03, 8.82242834e-04,
+                   6.11348537e-04, 4.14914073e-04, 2.80842965e-04, 1.89976592e-04,
+                   1.28220795e-04, 1.03501345e-04])
+    spline = interpolate(q, dt, 5)
+    form = spline.to_bspline()
+    rebuilt = BSpline(np.asarray(form.knots), np.asarray(form.control_points), 5)
+    t = np.linspace(0.0, spline.duration, 20001)
+    for order in range(4):
+        want = spline(t, order)
+        assert np.abs(rebuilt(t, nu=order) - want).max() <= 1e-8 * np.abs(want).max(), order
+
+
 def test_bspline_conversion_refuses_a_form_that_is_not_smooth():
     d = np.zeros((4, 2, 1))
     d[1, 0, 0] = 1.0  # q = tau on [0, 1]: slope 1

@@ -468,12 +468,6 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     assert set(doc) == {"header", "joint_names", "points"}  # a pure JointTrajectory
     assert doc["joint_names"] == list(result.joint_names)
     np.testing.assert_array_equal([pt["positions"] for pt in doc["points"]], exported.position)
-    # result.json's B-spline, rebuilt by scipy alone, passes through the via points
-    form = result.to_dict()["trajectory"]
-    np.testing.assert_allclose(form["via_times"], vt, rtol=0, atol=1e-12)
-    bspline = BSpline(np.array(form["bspline"]["knots"]),
-                      np.array(form["bspline"]["control_points"]), degree)
-    assert np.abs(bspline(vt) - q).max() <= VIA_TOL
 
     # -- the grid: k / rate up to the first grid time >= T, which holds the rest state
     t = exported.time
@@ -541,6 +535,11 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     exact = ExtendedReference(vt, q, degree)
     ref = reference_spline(vt, q, degree)
     scale = {0: mag, 1: lim.velocity, 2: lim.acceleration, 3: lim.jerk}
+    # ... and so is result.json's B-spline (degree, knots, control points), rebuilt by scipy
+    form = result.to_dict()["trajectory"]
+    np.testing.assert_allclose(form["via_times"], vt, rtol=0, atol=1e-12)
+    bspline = BSpline(np.array(form["bspline"]["knots"]),
+                      np.array(form["bspline"]["control_points"]), degree)
     for order, sampled in enumerate((p, v, a, j)):
         keep = off_knots if (degree == 3 and order == 3) else slice(None)
         tol = 1e-9 * scale[order] + noise[order]
@@ -548,6 +547,8 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
         assert np.all(err <= tol), (order, err.max())
         err = np.abs(sampled[keep] - (ref.derivative(order) if order else ref)(t[keep]))
         assert np.all(err <= 2 * tol), (order, err.max())
+        err = np.abs(sampled[keep] - bspline(t[keep], nu=order))
+        assert np.all(err <= 2 * tol), ("bspline", order, err.max())
 
     # -- the exact peaks meet every limit: extended precision, no allowance for rounding ...
     ratios = {}

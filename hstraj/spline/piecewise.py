@@ -257,8 +257,8 @@ class PiecewisePolynomial:
 
         Knots: the breakpoints, the end knots repeated ``p + 1`` times; control point ``i``
         is the blossom of a polynomial piece at the knots ``u_(i+1) .. u_(i+p)``, taken on
-        the longest span of its support so that the arguments stay within ``p - 1``
-        segment lengths of it. Exact up to rounding, no linear solve.
+        the piece that holds their mean (the Greville abscissa). Exact up to rounding, no
+        linear solve.
 
         Returns:
             :class:`~hstraj.spline.bspline.JointSpline` with ``degree``, ``knots``
@@ -273,17 +273,20 @@ class PiecewisePolynomial:
         self._check_smooth()
         x, h = self.breakpoints, self.intervals
         knots = np.concatenate((np.zeros(p), x, np.full(p, x[-1])))
-        n_ctrl = K + p
-        rows = np.arange(n_ctrl)
-        # Control point i is supported on segments i - p .. i: take the longest valid one.
-        cand = rows[:, None] + np.arange(-p, 1)[None, :]
-        valid = (cand >= 0) & (cand < K)
-        lengths = np.where(valid, h[np.clip(cand, 0, K - 1)], -1.0)
-        seg = cand[rows, np.argmax(lengths, axis=1)]
+        rows = np.arange(K + p)
         args = knots[rows[:, None] + np.arange(1, p + 1)[None, :]]  # (n_ctrl, p)
+        # Any piece of the support gives the same blossom in exact arithmetic; in floating
+        # point the Hermite pieces are C^(p-1) only to the solve's rounding, and a piece's
+        # polynomial carried across a much shorter neighbour picks up that neighbour's
+        # error scale. The piece holding the Greville abscissa (the mean of the arguments,
+        # where the basis function peaks) keeps the rebuilt B-spline as close to the form as
+        # the form is to the exact spline (1e-9 relative for 0.1 ms beside 6 s, where the
+        # longest piece of the support gave 2e-5 on the jerk).
+        seg = np.searchsorted(x, args.mean(axis=1), side="right") - 1
+        np.clip(seg, 0, K - 1, out=seg)
         s = (args - x[seg][:, None]) / h[seg][:, None]
         # The blossom of tau^k is e_k(s_1..s_p) / C(p, k) (elementary symmetric polynomials).
-        e = np.zeros((n_ctrl, p + 1))
+        e = np.zeros((rows.size, p + 1))
         e[:, 0] = 1.0
         for col in range(p):
             e[:, 1:] = e[:, 1:] + s[:, col : col + 1] * e[:, :-1]
