@@ -82,7 +82,16 @@ class SplineError(HstrajError, ValueError):
     """A spline cannot be built from the given data (bad shapes, ill-conditioned system)."""
 
 
-class LimitError(HstrajError, ValueError):
+class ArgumentError(HstrajError, ValueError):
+    """A function or class of hstraj was called with an argument it cannot use.
+
+    Shape, range, type or unit problems of values passed from code (a sample rate <= 0, a
+    time outside the trajectory, joint names that do not match); the message names the
+    argument and what it must be.
+    """
+
+
+class LimitError(ArgumentError):
     """Limits or constraints built from code with bad values (shape, sign, NaN, order)."""
 
 
@@ -94,7 +103,7 @@ class OutputError(HstrajError):
     """An output (CSV, JSON, plot, HTML) cannot be written."""
 
 
-class TrajectoryError(HstrajError, ValueError):
+class TrajectoryError(ArgumentError):
     """A trajectory is evaluated, sampled or exported with arguments that do not fit it.
 
     For example a time before 0, or past the end of a trajectory that does not end at rest;

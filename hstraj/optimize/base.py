@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import OptimizeResult
 
 from hstraj.errors import PlanningError
 
@@ -87,6 +89,76 @@ class HistoryRecorder:
     def history(self) -> History:
         """The entries recorded so far."""
         return History(np.array(self._evals), np.array(self._best), np.array(self._time))
+
+
+class StopRun(Exception):
+    """Ends an optimizer run from inside a function it calls: budget, stop_below, callback.
+
+    Raised by `Tracker` inside the objective or constraint functions an optimizer (SLSQP)
+    calls, caught around the optimizer call; its status and message go into the result.
+    """
+
+    def __init__(self, status: Status, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+class Tracker:
+    """Counts model evaluations, keeps the best feasible point and the convergence history.
+
+    The bookkeeping every optimizer that drives scipy shares (`hstraj.optimize.sqp`,
+    `hstraj.optimize.tsqp`); they subclass it with what they evaluate.
+
+    Args:
+        max_evals: budget of model evaluations (None: no limit).
+        stop_below: stop once a feasible value below this is found (None: never).
+    """
+
+    def __init__(self, max_evals: float | None, stop_below: float | None) -> None:
+        self.max_evals = math.inf if max_evals is None else max_evals
+        self.stop_below = -math.inf if stop_below is None else float(stop_below)
+        self.nfev = 0
+        self.best_x: FloatArray | None = None
+        self.best_f = math.inf
+        self.recorder = HistoryRecorder()
+
+    def spend(self, count: int = 1) -> None:
+        """Count ``count`` evaluations; `StopRun` (MAX_EVALS) if they exceed the budget."""
+        if self.nfev + count > self.max_evals:
+            raise StopRun(Status.MAX_EVALS, f"evaluation budget max_evals={self.max_evals} used up")
+        self.nfev += count
+
+    def improve(self, x: FloatArray, f: float) -> bool:
+        """Keep (x, f) if f beats the best feasible value; `StopRun` if f < stop_below.
+
+        Returns:
+            Whether it was an improvement.
+        """
+        if not f < self.best_f:
+            return False
+        self.best_x, self.best_f = x, float(f)
+        self.recorder.record(self.nfev, self.best_f)
+        if self.best_f < self.stop_below:
+            raise StopRun(
+                Status.STOP_BELOW,
+                f"best value {self.best_f:.6g} below stop_below={self.stop_below}",
+            )
+        return True
+
+    @staticmethod
+    def notify(callback: Callable[[OptimizeResult], object] | None, result: OptimizeResult) -> None:
+        """Call the user's callback; its `StopIteration` becomes `StopRun` (CALLBACK)."""
+        if callback is None:
+            return
+        try:
+            callback(result)
+        except StopIteration:
+            raise StopRun(Status.CALLBACK, "stopped by the callback") from None
+
+    def history(self) -> History:
+        """The history recorded so far."""
+        return self.recorder.history()
 
 
 def _check_int(value: object, name: str, minimum: int) -> None:

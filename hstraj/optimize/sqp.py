@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult, minimize
 
 from hstraj.errors import PlanningError
-from hstraj.optimize.base import HistoryRecorder, Status, parse_bounds
+from hstraj.optimize.base import Status, StopRun, Tracker, parse_bounds
 
 FloatArray = NDArray[np.float64]
 
@@ -71,15 +71,6 @@ class SQPOptions:
             raise PlanningError(f"maxiter must be an integer >= 1, got {self.maxiter!r}")
 
 
-class _Stop(Exception):
-    """Ends the SLSQP run from inside a function call (budget, stop_below, callback)."""
-
-    def __init__(self, status: Status, message: str) -> None:
-        super().__init__(message)
-        self.status = status
-        self.message = message
-
-
 class _UserError(Exception):
     """Carries an exception raised by the caller's code through scipy unchanged."""
 
@@ -88,8 +79,8 @@ class _UserError(Exception):
         self.error = error
 
 
-class _Tracker:
-    """Counts evaluations and keeps the best feasible point seen."""
+class _Tracker(Tracker):
+    """The caller's functions, counted, cached by x, and the best feasible point seen."""
 
     def __init__(
         self,
@@ -102,23 +93,12 @@ class _Tracker:
         stop_below: float,
         tol: float,
     ) -> None:
+        super().__init__(max_evals, stop_below)
         self.func, self.constraints, self.jac = func, constraints, jac
-        self.lo, self.hi = lo, hi
-        self.max_evals, self.stop_below, self.tol = max_evals, stop_below, tol
+        self.lo, self.hi, self.tol = lo, hi, tol
         self.nfun = self.ncon = self.njev = 0
         self.cache: OrderedDict[bytes, list[Any]] = OrderedDict()
-        self.best_x: FloatArray | None = None
-        self.best_f = math.inf
         self.best_cv = math.inf
-        self.recorder = HistoryRecorder()
-
-    @property
-    def nfev(self) -> int:
-        return self.nfun + self.ncon
-
-    def _spend(self) -> None:
-        if self.nfev >= self.max_evals:
-            raise _Stop(Status.MAX_EVALS, f"evaluation budget max_evals={self.max_evals} used up")
 
     def _entry(self, x: FloatArray) -> list[Any]:
         key = x.tobytes()
@@ -138,13 +118,11 @@ class _Tracker:
             cv, float(np.max(self.lo - x, initial=0.0)), float(np.max(x - self.hi, initial=0.0))
         )
         if cv <= self.tol and f < self.best_f:
-            self.best_x, self.best_f, self.best_cv = x.copy(), f, cv
-            self.recorder.record(self.nfev, f)
-            if f < self.stop_below:
-                raise _Stop(Status.STOP_BELOW, f"best value {f:.6g} < stop_below")
+            self.best_cv = cv
+            self.improve(x.copy(), f)
 
     def fun(self, x: FloatArray) -> float:
-        self._spend()
+        self.spend()
         self.nfun += 1
         try:
             value = self.func(x)
@@ -156,7 +134,7 @@ class _Tracker:
             )
         f = float(np.asarray(value, dtype=float).reshape(-1)[0])
         if not math.isfinite(f):
-            raise _Stop(
+            raise StopRun(
                 Status.FAILED, f"func returned {f} at x={x.tolist()}; SLSQP needs finite values"
             )
         entry = self._entry(x)
@@ -165,7 +143,7 @@ class _Tracker:
         return f
 
     def con(self, x: FloatArray) -> FloatArray:
-        self._spend()
+        self.spend()
         self.ncon += 1
         try:
             g = np.array(self.constraints(x), dtype=float)  # type: ignore[misc]
@@ -177,7 +155,7 @@ class _Tracker:
             )
         g = g.reshape(-1)
         if np.isnan(g).any():
-            raise _Stop(Status.FAILED, f"constraints returned NaN at x={x.tolist()}")
+            raise StopRun(Status.FAILED, f"constraints returned NaN at x={x.tolist()}")
         entry = self._entry(x)
         entry[1] = g
         self._consider(x, entry)
@@ -192,7 +170,7 @@ class _Tracker:
         if d.shape != x.shape:
             raise _UserError(PlanningError(f"jac must return shape {x.shape}, got {d.shape}"))
         if not np.isfinite(d).all():
-            raise _Stop(Status.FAILED, f"jac returned a non-finite gradient at x={x.tolist()}")
+            raise StopRun(Status.FAILED, f"jac returned a non-finite gradient at x={x.tolist()}")
         return d
 
 
@@ -283,17 +261,15 @@ def sqp(
         nonlocal nit, last_x
         nit += 1
         last_x = np.array(intermediate_result.x, dtype=float)
-        if callback is not None:
-            try:
-                callback(
-                    OptimizeResult(
-                        x=last_x.copy(), fun=float(intermediate_result.fun), nit=nit, nfev=tr.nfev
-                    )
-                )
-            except StopIteration:
-                raise _Stop(Status.CALLBACK, "stopped by the callback") from None
-            except Exception as exc:
-                raise _UserError(exc) from None
+        result = OptimizeResult(
+            x=last_x.copy(), fun=float(intermediate_result.fun), nit=nit, nfev=tr.nfev
+        )
+        try:
+            tr.notify(callback, result)
+        except StopRun:
+            raise
+        except Exception as exc:
+            raise _UserError(exc) from None
 
     cons = () if constraints is None else ({"type": "ineq", "fun": tr.con},)
     scipy_bounds = [
@@ -311,7 +287,7 @@ def sqp(
             callback=on_iteration,
             options={"ftol": opts.ftol, "maxiter": opts.maxiter, "eps": opts.eps},
         )
-    except _Stop as stop:
+    except StopRun as stop:
         status, message = stop.status, stop.message
     except _UserError as err:
         raise err.error from None

@@ -24,7 +24,6 @@ harmony search with it (``polish=True``) for a global search with an exact finis
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult, minimize
 
 from hstraj.errors import PlanningError
-from hstraj.optimize.base import History, Status
+from hstraj.optimize.base import Status, StopRun, Tracker
 from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
 
 FloatArray = NDArray[np.float64]
@@ -62,17 +61,8 @@ class TSQPOptions:
             raise PlanningError(f"ftol must be a finite number > 0, got {self.ftol!r}")
 
 
-class _Budget(Exception):
-    """Raised inside SLSQP's callbacks to stop it (budget, stop_below or callback)."""
-
-    def __init__(self, status: Status, message: str) -> None:
-        super().__init__(message)
-        self.status = status
-        self.message = message
-
-
-class _Tracker:
-    """Counts evaluations, keeps the best feasible timing and the history."""
+class _Tracker(Tracker):
+    """The problem's per-segment ratios, counted, with the best time-scaled timing."""
 
     #: Constraint rows kept for SLSQP's repeated calls at one point (bounded memory).
     CACHE_SIZE = 4096
@@ -84,17 +74,9 @@ class _Tracker:
         stop_below: float | None,
         callback: Callable[[OptimizeResult], object] | None,
     ) -> None:
+        super().__init__(max_evals, stop_below)
         self.problem = problem
-        self.max_evals = max_evals
-        self.stop_below = stop_below
         self.callback = callback
-        self.start = time.perf_counter()
-        self.nfev = 0
-        self.best_x: FloatArray | None = None
-        self.best_f = np.inf
-        self.h_evals: list[int] = []
-        self.h_best: list[float] = []
-        self.h_time: list[float] = []
         self._cache: dict[bytes, FloatArray] = {}
 
     def segment_ratios(self, dt: FloatArray) -> FloatArray:
@@ -108,31 +90,18 @@ class _Tracker:
         what it just evaluated, so the cache's size bound (cleared before an insert that
         would overflow it) cannot lose a row that is about to be used.
         """
-        if self.max_evals is not None and self.nfev + dt.shape[0] > self.max_evals:
-            raise _Budget(Status.MAX_EVALS, f"evaluation budget max_evals={self.max_evals} used up")
+        self.spend(dt.shape[0])
         r, excess = self.problem.segment_ratios(dt)
-        self.nfev += dt.shape[0]
         # Every evaluated candidate, time-scaled, is a feasible timing: keep the best.
         s = r.max(axis=1) * (1.0 + SCALE_MARGIN)
         ok = excess <= 0.0
         if np.any(ok):
             totals = np.where(ok, dt.sum(axis=1) * np.where(s > 0, s, 1.0), np.inf)
             k = int(np.argmin(totals))
-            if totals[k] < self.best_f:
-                self.best_f = float(totals[k])
-                self.best_x = dt[k] * (s[k] if s[k] > 0 else 1.0)
-                self.h_evals.append(self.nfev)
-                self.h_best.append(self.best_f)
-                self.h_time.append(time.perf_counter() - self.start)
-                if self.stop_below is not None and self.best_f < self.stop_below:
-                    raise _Budget(
-                        Status.STOP_BELOW, f"total time below stop_below={self.stop_below}"
-                    )
-        if self.callback is not None and self.best_x is not None:
-            try:
-                self.callback(OptimizeResult(x=self.best_x, fun=self.best_f, nfev=self.nfev))
-            except StopIteration:
-                raise _Budget(Status.CALLBACK, "stopped by the callback") from None
+            self.improve(dt[k] * (s[k] if s[k] > 0 else 1.0), float(totals[k]))
+        if self.best_x is not None:
+            self.notify(self.callback, OptimizeResult(x=self.best_x, fun=self.best_f,
+                                                      nfev=self.nfev))
         g = np.concatenate([1.0 - r, -excess[:, None]], axis=1)
         if len(self._cache) + dt.shape[0] > self.CACHE_SIZE:
             self._cache.clear()
@@ -150,13 +119,6 @@ class _Tracker:
         xs = np.vstack([x, x + np.diag(h)])
         g = self._evaluate(xs)[1]
         return np.asarray(((g[1:] - g[0]) / h[:, None]).T.reshape(-1, m))
-
-    def history(self) -> History:
-        return History(
-            evaluations=np.array(self.h_evals, dtype=np.int64),
-            best=np.array(self.h_best, dtype=float),
-            wall_time=np.array(self.h_time, dtype=float),
-        )
 
 
 def saturate(
@@ -250,13 +212,13 @@ def time_scaled_sqp(
         status = Status.CONVERGED if res.success else Status.MAX_ITER
         # SLSQP's last iterate, time-scaled, is a candidate too.
         tracker.segment_ratios(np.asarray(res.x, dtype=float)[None, :])
-    except _Budget as stop:
+    except StopRun as stop:
         status, message = stop.status, stop.message
     if tracker.best_x is None:
         return OptimizeResult(
             x=problem.lower.copy(), fun=np.inf, success=False, status=Status.FAILED,
             message=f"no feasible timing found ({message})", nfev=tracker.nfev, nit=nit,
-            history=tracker.history(), wall_time=time.perf_counter() - tracker.start,
+            history=tracker.history(), wall_time=tracker.recorder.elapsed(),
         )
     return OptimizeResult(
         x=tracker.best_x.copy(),
@@ -267,6 +229,6 @@ def time_scaled_sqp(
         nfev=tracker.nfev,
         nit=nit,
         history=tracker.history(),
-        wall_time=time.perf_counter() - tracker.start,
+        wall_time=tracker.recorder.elapsed(),
     )
 

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import SplineError
+from hstraj.timing.constraints import PositionRange, SegmentBatch, root
 from hstraj.timing.limits import Limits
 
 FloatArray = NDArray[np.float64]
@@ -119,29 +120,59 @@ def _limit_check(arr: FloatArray, limits: Limits, key: str) -> None:
         )
 
 
+def _segments(peaks: PeaksLike, limits: Limits) -> tuple[SegmentBatch, bool]:
+    """Whole-trajectory peaks as a one-segment `SegmentBatch`, for the constraint objects.
+
+    Returns the batch and whether the peaks were of one trajectory ((n,) arrays).
+    """
+    arrays = {key: _peak_array(peaks, key) for key in PEAK_KEYS}
+    for key, arr in arrays.items():
+        _limit_check(arr, limits, key)
+    single = arrays["velocity"].ndim == 1
+    whole = {k: np.atleast_2d(v) for k, v in arrays.items()}  # (B, n)
+    per_segment = {
+        k: (v[:, None, :] if k in ("velocity", "acceleration", "jerk") else v)
+        for k, v in whole.items()
+    }
+    bsz = whole["velocity"].shape[0]
+
+    def no_coefficients() -> FloatArray:
+        raise SplineError("peaks alone cannot be evaluated between their extremes")
+
+    seg = SegmentBatch(
+        np.ones((bsz, 1)), 0, limits.n_joints,
+        peaks=lambda by_segment: per_segment if by_segment else whole,
+        coefficients=no_coefficients,
+    )
+    return seg, single
+
+
 def peak_ratios(peaks: PeaksLike, limits: Limits) -> dict[str, FloatArray]:
-    """Peak over limit, per joint, for velocity, acceleration and jerk.
+    """Peak over limit, per joint, for each time-scalable constraint of the limits.
 
     Args:
         peaks: a :class:`Peaks` ((n_joints,) arrays) or a batch dict ((B, n_joints) arrays).
         limits: the joint limits.
 
     Returns:
-        dict with keys ``velocity``, ``acceleration``, ``jerk``, each shaped like the peaks [-].
+        dict with keys ``velocity``, ``acceleration``, ``jerk`` (the constraints' names),
+        each shaped like the peaks [-].
     """
+    seg, single = _segments(peaks, limits)
     out = {}
-    for key in ("velocity", "acceleration", "jerk"):
-        arr = _peak_array(peaks, key)
-        _limit_check(arr, limits, key)
-        out[key] = arr / getattr(limits, key)
+    for c in limits.constraints():
+        if c.homogeneous_degree:
+            r = c.max_ratios(seg)
+            out[c.name] = r[0] if single else r
     return out
 
 
 def position_excess(peaks: PeaksLike, limits: Limits) -> FloatArray:
     """How far the exact position range leaves the joint range [rad].
 
-    ``max(lower - position_min, position_max - upper, 0)`` per joint; zero where the range
-    fits or the limit is None. Time scaling does not change it (the path is the same).
+    ``max(lower - position_min, position_max - upper, 0)`` per joint (from the margins of
+    the `PositionRange` constraint); zero where the range fits or the limit is None. Time
+    scaling does not change it (the path is the same).
 
     Args:
         peaks: a :class:`Peaks` or a batch dict.
@@ -150,15 +181,14 @@ def position_excess(peaks: PeaksLike, limits: Limits) -> FloatArray:
     Returns:
         (n_joints,) or (B, n_joints) [rad], >= 0.
     """
-    pmin = _peak_array(peaks, "position_min")
-    pmax = _peak_array(peaks, "position_max")
-    _limit_check(pmin, limits, "position_min")
-    excess = np.zeros(np.broadcast_shapes(pmin.shape, pmax.shape))
-    if limits.position_lower is not None:
-        excess = np.maximum(excess, limits.position_lower - pmin)
-    if limits.position_upper is not None:
-        excess = np.maximum(excess, pmax - limits.position_upper)
-    return excess
+    seg, single = _segments(peaks, limits)
+    n = limits.n_joints
+    excess = np.zeros((seg.batch_size, n))
+    for c in limits.constraints():
+        if isinstance(c, PositionRange):
+            g = c.margins(seg)  # (B, 2n): lower margins, then upper margins [rad]
+            excess = np.maximum(excess, np.maximum(-g[:, :n], -g[:, n:]))
+    return excess[0] if single else excess
 
 
 def time_scale(
@@ -169,7 +199,8 @@ def time_scale(
     Stretching every interval by ``s`` turns ``q(t)`` into ``q(t / s)`` when the boundary
     velocities and accelerations are zero, so velocity divides by ``s``, acceleration by
     ``s^2`` and jerk by ``s^3``; hence
-    ``s* = max(max_j v_j/V_j, sqrt(max_j a_j/A_j), cbrt(max_j j_j/J_j))``, and the spline
+    ``s* = max(max_j v_j/V_j, sqrt(max_j a_j/A_j), cbrt(max_j j_j/J_j))`` (the largest
+    `Constraint.min_scale` of the limits' constraints), and the spline
     through the same via points with intervals ``s* dt`` has a largest ratio of exactly 1.
     ``s* < 1`` means the candidate can be made faster. Position limits do not scale; check
     them with :func:`position_excess`. A motionless trajectory gives 0.
@@ -201,8 +232,10 @@ def time_scale(
             "conditions stretching the intervals does not scale the derivatives; check the "
             "peak ratios directly instead"
         )
-    ratios = peak_ratios(peaks, limits)
-    s = np.max(ratios["velocity"], axis=-1)
-    s = np.maximum(s, np.sqrt(np.max(ratios["acceleration"], axis=-1)))
-    s = np.maximum(s, np.cbrt(np.max(ratios["jerk"], axis=-1)))
-    return float(s) if np.ndim(s) == 0 else s
+    seg, single = _segments(peaks, limits)
+    s = np.zeros(seg.batch_size)
+    for c in limits.constraints():
+        k = c.homogeneous_degree
+        if k:  # the closed form of each constraint's Constraint.min_scale
+            np.maximum(s, root(c.max_ratios(seg).max(axis=1), k), out=s)
+    return float(s[0]) if single else s

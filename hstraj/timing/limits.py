@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hstraj.errors import CaseError
+from hstraj.errors import LimitError
 from hstraj.timing.constraints import (
     AccelerationLimit,
     Constraint,
@@ -24,15 +24,19 @@ FloatArray = NDArray[np.float64]
 
 
 def _vector(value: ArrayLike, name: str, n: int | None, *, positive: bool) -> FloatArray:
-    arr = np.asarray(value, dtype=float)
+    """A read-only (n,) copy of ``value``; `LimitError` naming ``name`` if it is not one."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise LimitError(f"{name} must be a list of numbers, one per joint") from None
     if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
         want = f"({n},)" if n is not None else "a 1-D list"
-        raise CaseError(f"must have shape {want}, got {arr.shape}", key=name)
+        raise LimitError(f"{name} must have shape {want}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise CaseError("must hold finite numbers (no NaN or inf)", key=name)
+        raise LimitError(f"{name} must hold finite numbers (no NaN or inf)")
     if positive and not np.all(arr > 0):
         bad = [int(i) for i in np.flatnonzero(~(arr > 0))]
-        raise CaseError(f"must be > 0 for every joint; joints {bad} are not", key=name)
+        raise LimitError(f"{name} must be > 0 for every joint; joints {bad} are not")
     arr = arr.copy()
     arr.setflags(write=False)
     return arr
@@ -66,14 +70,14 @@ class Limits:
             if value is not None:
                 arr = np.asarray(value, dtype=float)
                 if arr.shape != (n,) or np.any(np.isnan(arr)):
-                    raise CaseError(f"must have shape ({n},) without NaN", key=name)
+                    raise LimitError(f"{name} must have shape ({n},) without NaN")
                 arr = arr.copy()
                 arr.setflags(write=False)
                 object.__setattr__(self, name, arr)
         lo, hi = self.position_lower, self.position_upper
         if lo is not None and hi is not None and np.any(lo > hi):
             bad = [int(i) for i in np.flatnonzero(lo > hi)]
-            raise CaseError(f"lower position limit above upper for joints {bad}", key="position")
+            raise LimitError(f"lower position limit above upper for joints {bad}")
 
     @property
     def n_joints(self) -> int:
