@@ -201,6 +201,48 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
         raise p.error(f'must be "deg" or "rad", got {unit!r}', "angle_unit")
     ang = math.pi / 180.0 if unit == "deg" else 1.0
 
+    robot = _robot_spec(data, p, ang, file)
+
+    limits = p.table(data, "limits", required=True)
+    p.check_keys(limits, _LIMIT_KEYS, "limits")
+    velocity = p.joint_vector(limits, "velocity", "limits.velocity", scale=ang, positive=True)
+    acceleration = p.required_joint_vector(
+        limits, "acceleration", "limits.acceleration", scale=ang, positive=True
+    )
+    jerk = p.required_joint_vector(limits, "jerk", "limits.jerk", scale=ang, positive=True)
+
+    boundary = _boundary(data, p, ang)
+
+    ik_seed = None
+    if "ik" in data:
+        ik = p.table(data, "ik")
+        p.check_keys(ik, _IK_KEYS, "ik")
+        ik_seed = p.joint_vector(ik, "seed", "ik.seed", scale=ang)
+
+    via_q, via_xyz, via_rpy = _via_points(data, p, ang)
+
+    reference = data.get("reference", {})
+    if not isinstance(reference, dict):
+        raise p.error("must be a table", "reference")
+
+    return Case(
+        name=name.strip(),
+        robot=robot,
+        velocity=velocity,
+        acceleration=acceleration,
+        jerk=jerk,
+        boundary=boundary,
+        ik_seed=ik_seed,
+        via_q=via_q,
+        via_xyz=via_xyz,
+        via_rpy=via_rpy,
+        path=file,
+        reference=reference,
+    )
+
+
+def _robot_spec(data: dict[str, Any], p: _Parser, ang: float, file: Path | None) -> RobotSpec:
+    """The [robot] table (sets ``p.n`` when it names the joints)."""
     robot_tbl = p.table(data, "robot", required=True)
     p.check_keys(robot_tbl, _ROBOT_KEYS, "robot")
     urdf = _resolve_urdf(p.string(robot_tbl, "urdf", "robot.urdf", required=True) or "", file, p)
@@ -257,15 +299,11 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
         position_upper=upper,
         max_velocity=max_vel,
     )
+    return robot
 
-    limits = p.table(data, "limits", required=True)
-    p.check_keys(limits, _LIMIT_KEYS, "limits")
-    velocity = p.joint_vector(limits, "velocity", "limits.velocity", scale=ang, positive=True)
-    acceleration = p.required_joint_vector(
-        limits, "acceleration", "limits.acceleration", scale=ang, positive=True
-    )
-    jerk = p.required_joint_vector(limits, "jerk", "limits.jerk", scale=ang, positive=True)
 
+def _boundary(data: dict[str, Any], p: _Parser, ang: float) -> Boundary | None:
+    """The [boundary] table, or None (rest to rest)."""
     boundary = None
     if "boundary" in data:
         b = p.table(data, "boundary")
@@ -286,33 +324,7 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
                 pick("start_acceleration"),
                 pick("end_acceleration"),
             )
-
-    ik_seed = None
-    if "ik" in data:
-        ik = p.table(data, "ik")
-        p.check_keys(ik, _IK_KEYS, "ik")
-        ik_seed = p.joint_vector(ik, "seed", "ik.seed", scale=ang)
-
-    via_q, via_xyz, via_rpy = _via_points(data, p, ang)
-
-    reference = data.get("reference", {})
-    if not isinstance(reference, dict):
-        raise p.error("must be a table", "reference")
-
-    return Case(
-        name=name.strip(),
-        robot=robot,
-        velocity=velocity,
-        acceleration=acceleration,
-        jerk=jerk,
-        boundary=boundary,
-        ik_seed=ik_seed,
-        via_q=via_q,
-        via_xyz=via_xyz,
-        via_rpy=via_rpy,
-        path=file,
-        reference=reference,
-    )
+    return boundary
 
 
 def _via_points(

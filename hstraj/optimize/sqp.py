@@ -174,6 +174,79 @@ class _Tracker(Tracker):
         return d
 
 
+def _checked_arguments(
+    x0: ArrayLike,
+    bounds: Any,
+    max_evals: int | None,
+    stop_below: float | None,
+    options: SQPOptions | None,
+    functions: dict[str, Any],
+) -> tuple[SQPOptions, FloatArray, FloatArray, FloatArray]:
+    """The arguments of `sqp` checked: options, lower and upper bounds (k,), start (k,)."""
+    opts = SQPOptions() if options is None else options
+    if not isinstance(opts, SQPOptions):
+        raise PlanningError(f"options must be SQPOptions, got {type(opts).__name__}")
+    lo, hi = parse_bounds(bounds, finite=False)
+    k = lo.shape[0]
+    x_start = np.array(x0, dtype=float)
+    if x_start.shape != (k,):
+        raise PlanningError(f"x0 must have shape ({k},) to match the bounds, got {x_start.shape}")
+    if not np.isfinite(x_start).all():
+        raise PlanningError("x0 holds NaN or inf")
+    outside = np.flatnonzero((x_start < lo) | (x_start > hi))
+    if outside.size:
+        raise PlanningError(
+            f"x0 lies outside the bounds in variables {[int(i) for i in outside]}; "
+            "clip it into the bounds"
+        )
+    if max_evals is not None and (
+        isinstance(max_evals, bool) or not isinstance(max_evals, (int, np.integer)) or max_evals < 1
+    ):
+        raise PlanningError(f"max_evals must be a positive integer or None, got {max_evals!r}")
+    if stop_below is not None and (isinstance(stop_below, bool) or math.isnan(float(stop_below))):
+        raise PlanningError(f"stop_below must be a number or None, got {stop_below!r}")
+    for name, fn in functions.items():
+        if fn is not None and not callable(fn):
+            raise PlanningError(f"{name} must be callable")
+    return opts, lo, hi, x_start
+
+
+def _result(
+    tr: _Tracker, status: Status, message: str, nit: int, last_x: FloatArray
+) -> OptimizeResult:
+    """The `OptimizeResult` of a run: the best feasible point, else SLSQP's last iterate."""
+    lo, hi, constraints = tr.lo, tr.hi, tr.constraints
+    if tr.best_x is not None:
+        x, fun, cv, success = tr.best_x, tr.best_f, tr.best_cv, True
+    else:
+        x, success = np.clip(last_x, lo, hi), False
+        entry = tr.cache.get(x.tobytes(), [None, None])
+        fun = float(entry[0]) if entry[0] is not None else math.inf
+        g = entry[1]
+        cv = (
+            math.inf
+            if (constraints is not None and g is None)
+            else (0.0 if g is None or g.size == 0 else max(0.0, -float(g.min())))
+        )
+        message = f"no feasible point found; {message}"
+    tr.recorder.record(tr.nfev, tr.best_f)
+    return OptimizeResult(
+        x=np.array(x, dtype=float),
+        fun=float(fun),
+        success=success,
+        status=status,
+        message=message,
+        nfev=tr.nfev,
+        nfun=tr.nfun,
+        ncon=tr.ncon,
+        njev=tr.njev,
+        nit=nit,
+        maxcv=float(cv),
+        history=tr.recorder.history(),
+        wall_time=tr.recorder.elapsed(),
+    )
+
+
 def sqp(
     func: Callable[[FloatArray], float],
     x0: ArrayLike,
@@ -213,37 +286,10 @@ def sqp(
     Raises:
         PlanningError: bad x0, bounds, options, max_evals or stop_below.
     """
-    opts = SQPOptions() if options is None else options
-    if not isinstance(opts, SQPOptions):
-        raise PlanningError(f"options must be SQPOptions, got {type(opts).__name__}")
-    lo, hi = parse_bounds(bounds, finite=False)
-    k = lo.shape[0]
-    x_start = np.array(x0, dtype=float)
-    if x_start.shape != (k,):
-        raise PlanningError(f"x0 must have shape ({k},) to match the bounds, got {x_start.shape}")
-    if not np.isfinite(x_start).all():
-        raise PlanningError("x0 holds NaN or inf")
-    outside = np.flatnonzero((x_start < lo) | (x_start > hi))
-    if outside.size:
-        raise PlanningError(
-            f"x0 lies outside the bounds in variables {[int(i) for i in outside]}; "
-            "clip it into the bounds"
-        )
-    if max_evals is not None and (
-        isinstance(max_evals, bool) or not isinstance(max_evals, (int, np.integer)) or max_evals < 1
-    ):
-        raise PlanningError(f"max_evals must be a positive integer or None, got {max_evals!r}")
-    if stop_below is not None and (isinstance(stop_below, bool) or math.isnan(float(stop_below))):
-        raise PlanningError(f"stop_below must be a number or None, got {stop_below!r}")
-    for name, fn in (
-        ("func", func),
-        ("constraints", constraints),
-        ("jac", jac),
-        ("callback", callback),
-    ):
-        if fn is not None and not callable(fn):
-            raise PlanningError(f"{name} must be callable")
-
+    opts, lo, hi, x_start = _checked_arguments(
+        x0, bounds, max_evals, stop_below, options,
+        {"func": func, "constraints": constraints, "jac": jac, "callback": callback},
+    )
     tr = _Tracker(
         func,
         constraints,
@@ -304,35 +350,7 @@ def sqp(
         else:
             status, message = Status.FAILED, sm
 
-    if tr.best_x is not None:
-        x, fun, cv, success = tr.best_x, tr.best_f, tr.best_cv, True
-    else:
-        x, success = np.clip(last_x, lo, hi), False
-        entry = tr.cache.get(x.tobytes(), [None, None])
-        fun = float(entry[0]) if entry[0] is not None else math.inf
-        g = entry[1]
-        cv = (
-            math.inf
-            if (constraints is not None and g is None)
-            else (0.0 if g is None or g.size == 0 else max(0.0, -float(g.min())))
-        )
-        message = f"no feasible point found; {message}"
-    tr.recorder.record(tr.nfev, tr.best_f)
-    return OptimizeResult(
-        x=np.array(x, dtype=float),
-        fun=float(fun),
-        success=success,
-        status=status,
-        message=message,
-        nfev=tr.nfev,
-        nfun=tr.nfun,
-        ncon=tr.ncon,
-        njev=tr.njev,
-        nit=nit,
-        maxcv=float(cv),
-        history=tr.recorder.history(),
-        wall_time=tr.recorder.elapsed(),
-    )
+    return _result(tr, status, message, nit, last_x)
 
 
 __all__ = ["SQPOptions", "sqp"]

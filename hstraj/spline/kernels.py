@@ -342,6 +342,10 @@ _A_FLAT_ROWS = np.array([1, 1, 3, 3, 4])
 _A_OTHER_ROWS = np.array([0, 2, 2, 4, 4])
 
 
+# One function of ~100 lines on purpose: the optimizers' hot loop. Its stages (jerk, then
+# acceleration, then velocity extremes) share breakpoint arrays and scratch buffers that
+# helper functions would have to pass around or reallocate; every extra numpy call costs
+# ~1 us per candidate (see the module docstring), measured with benchmarks/bench_eval.py.
 def _quintic_peaks(
     cp: FloatArray,
     groups: int,
