@@ -7,6 +7,11 @@ search algorithm", Industrial Robot 40(5), 2013, made into a toolkit:
     >>> result = hstraj.plan(hstraj.bundled_case_path(), spline="quintic", method="nhs", seed=1)
     >>> result.total_time, result.feasible
 
+or, for joint via points and constraints of your own (see the README):
+
+    >>> problem = hstraj.TimingProblem(q_via, limits.constraints() + [my_constraint])
+    >>> result = hstraj.solve(problem, method="tsqp")
+
 Heavy dependencies (Pinocchio, matplotlib, meshcat) load only when the names that need
 them are first used.
 """
@@ -18,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 from hstraj._version import __version__
 from hstraj.errors import (
+    ArgumentError,
     CaseError,
     FrameNotFound,
     HstrajError,
@@ -28,6 +34,7 @@ from hstraj.errors import (
     PlanningError,
     RobotError,
     SplineError,
+    TrajectoryError,
 )
 from hstraj.io.case import Case, bundled_case_path, bundled_robot_path, load_case
 from hstraj.timing.constraints import (
@@ -54,6 +61,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "AccelerationLimit",
+    "ArgumentError",
     "Boundary",
     "Case",
     "CaseError",
@@ -75,6 +83,7 @@ __all__ = [
     "SplineError",
     "TimingProblem",
     "Trajectory",
+    "TrajectoryError",
     "VelocityLimit",
     "__version__",
     "bundled_case_path",
