@@ -166,3 +166,15 @@ def test_peers_smoke(bench, tmp_path: Path) -> None:
     again = tmp_path / "again"
     peers.main(["--from-json", str(tmp_path / "peers.json"), "--out", str(again), "--quiet"])
     assert (again / "peers.md").read_text() == md
+
+
+def test_bench_export_smoke(tmp_path: Path) -> None:
+    """bench_export runs, and the sampled trajectory agrees with scipy's B-spline of it."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.syspath_prepend(str(BENCH))
+        bench_export = importlib.import_module("bench_export")
+    out = tmp_path / "export.json"
+    assert bench_export.main(["--quick", "--out", str(out)]) == 0
+    (row,) = json.loads(out.read_text())["cases"]
+    assert row["samples"] > 100 and row["seconds"]["hstraj"] > 0
+    assert row["max_relative_difference"] < 1e-11
