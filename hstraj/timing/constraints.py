@@ -116,6 +116,14 @@ class SegmentBatch:
                 self._whole = self._peaks_fn(False)
         return self._whole
 
+    def position_range(self) -> tuple[FloatArray, FloatArray]:
+        """Position minimum and maximum of every joint over the trajectory, each (B, n) [rad].
+
+        From whichever peaks are computed already (no reduction of the others).
+        """
+        pk = self._peaks if self._peaks is not None else self.trajectory_peaks()
+        return pk["position_min"], pk["position_max"]
+
     def evaluate(self, u: ArrayLike, order: int) -> FloatArray:
         """Derivative ``order`` of every joint at normalized times ``u`` of every segment.
 
@@ -353,10 +361,10 @@ class PositionRange(Constraint):
 
     def margins(self, seg: SegmentBatch) -> FloatArray:
         """``[q_min - lower, upper - q_max]`` (B, 2n) [rad]; 0 where unbounded."""
-        pk = seg.trajectory_peaks()
+        pmin, pmax = seg.position_range()
         lo, hi = self._bounds(seg.n_joints)
         with np.errstate(invalid="ignore"):  # -inf - -inf: a refused candidate, unbounded joint
-            g = np.concatenate([pk["position_min"] - lo, hi - pk["position_max"]], axis=1)
+            g = np.concatenate([pmin - lo, hi - pmax], axis=1)
         if not np.isfinite(np.add.reduce(g, axis=None)):  # rare: unbounded or refused
             g = np.nan_to_num(g, nan=-np.inf, posinf=0.0)
         return g
@@ -368,14 +376,14 @@ class PositionRange(Constraint):
 
     def max_ratios(self, seg: SegmentBatch) -> FloatArray:
         """Share of the range used per joint (B, n) (see the class)."""
-        pk = seg.trajectory_peaks()
+        pmin, pmax = seg.position_range()
         lo, hi = self._bounds(seg.n_joints)
         width = hi - lo
         # One-sided, unbounded or zero-width ranges: measure in units of 1 rad (or m).
         width = np.where(np.isfinite(width) & (width > 0.0), width, 1.0)
         with np.errstate(invalid="ignore"):
-            low = np.nan_to_num(pk["position_min"] - lo, nan=-np.inf)
-            high = np.nan_to_num(hi - pk["position_max"], nan=-np.inf)
+            low = np.nan_to_num(pmin - lo, nan=-np.inf)
+            high = np.nan_to_num(hi - pmax, nan=-np.inf)
             used = 1.0 - np.minimum(low, high) / width  # inf - inf: unbounded both ways
         return np.asarray(np.nan_to_num(np.maximum(used, 0.0), nan=0.0))
 

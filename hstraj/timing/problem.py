@@ -258,9 +258,9 @@ class TimingProblem:
         """Stretch r per segment (B, m) (or (B, 1) overall), top values, excess (B,).
 
         The top value (B,) of a homogeneous constraint of degree k is its largest ratio; of
-        one that is not, its largest `min_scale` (its largest ratio with ``raw``). Without
-        ``per_segment`` the homogeneous constraints read whole-trajectory peaks, which is
-        cheaper, and r is their overall stretch.
+        one that is not, its largest `min_scale` (its largest ratio with ``raw``). With
+        ``per_segment`` (tsqp's r) the homogeneous constraints give no top values; without,
+        they read whole-trajectory peaks, which is cheaper, and r is the overall stretch.
         """
         seg = self.segments(dt)
         bsz = seg.batch_size
@@ -268,10 +268,11 @@ class TimingProblem:
         tops: list[tuple[int | None, FloatArray]] = []
         for c in self._scalable:
             k = c.homogeneous_degree
-            if k:  # closed form, the scaling law: v / s, a / s^2, j / s^3
-                worst = c.ratios(seg).max(axis=2) if per_segment else c.max_ratios(seg)
-                top = worst.max(axis=1)
-                scale = root(worst if per_segment else top[:, None], k)
+            if k and per_segment:  # closed form, the scaling law: v / s, a / s^2, j / s^3
+                scale = root(c.ratios(seg).max(axis=2), k)  # (tsqp: no top values needed)
+            elif k:
+                top = c.max_ratios(seg).max(axis=1)
+                scale = root(top, k)[:, None]
                 tops.append((k, top))
             else:
                 scale = c.min_scale(seg)
