@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+import hstraj.optimize.tsqp as tsqp
 from hstraj.errors import PlanningError
 from hstraj.io.case import bundled_case_path, load_case
 from hstraj.optimize.base import Status
@@ -23,8 +24,16 @@ def case():
     return c, q, lim
 
 
+@pytest.fixture(params=["dense", "sparse"])
+def subproblem(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Run a test with each subproblem: SLSQP (short paths) and the sparse linear program."""
+    if request.param == "sparse":
+        monkeypatch.setattr(tsqp, "DENSE_MAX_INTERVALS", 0)
+    return str(request.param)
+
+
 @pytest.mark.parametrize("degree,key", [(5, "quintic"), (3, "cubic")])
-def test_reaches_the_best_known_optimum(case, degree: int, key: str) -> None:
+def test_reaches_the_best_known_optimum(case, degree: int, key: str, subproblem: str) -> None:
     c, q, lim = case
     problem = TimingProblem(q, lim, degree)
     res = time_scaled_sqp(problem)
@@ -42,7 +51,7 @@ def _random_problem(rng: np.random.Generator, n_via: int, n: int) -> TimingProbl
     return TimingProblem(q, lim, 5)
 
 
-def test_matches_a_many_start_reference(rng: np.random.Generator) -> None:
+def test_matches_a_many_start_reference(rng: np.random.Generator, subproblem: str) -> None:
     """On small random problems, as good as the best of 12 SLSQP starts (independent code)."""
     for _ in range(3):
         problem = _random_problem(rng, 4, 2)
@@ -58,7 +67,9 @@ def test_matches_a_many_start_reference(rng: np.random.Generator) -> None:
         assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
 
 
-def test_result_is_always_feasible_and_above_eq14(rng: np.random.Generator) -> None:
+def test_result_is_always_feasible_and_above_eq14(
+    rng: np.random.Generator, subproblem: str
+) -> None:
     for n_via in (2, 3, 10, 40):
         problem = _random_problem(rng, n_via, 3)
         res = time_scaled_sqp(problem, max_evals=3000)
@@ -67,7 +78,7 @@ def test_result_is_always_feasible_and_above_eq14(rng: np.random.Generator) -> N
         assert res.nfev <= 3000
 
 
-def test_budget_stop_below_and_callback(case) -> None:
+def test_budget_stop_below_and_callback(case, subproblem: str) -> None:
     _, q, lim = case
     res = time_scaled_sqp(TimingProblem(q, lim, 5), max_evals=12)
     assert res.status == Status.MAX_EVALS and res.nfev <= 12 and res.success
@@ -105,27 +116,30 @@ def _ur5_like_walk(rng: np.random.Generator, n_via: int, degree: int) -> TimingP
 
 
 @pytest.mark.parametrize("degree", [3, 5])
-def test_cache_overflow_between_a_batch_and_its_use(
-    rng: np.random.Generator, degree: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Regression: the constraint cache was cleared right after a Jacobian batch was inserted
-    and before it was read back (KeyError on paths of 20+ via points). A tiny cache makes
-    every batch overflow it; the run must still end on a feasible timing."""
-    import hstraj.optimize.tsqp as tsqp
-
-    monkeypatch.setattr(tsqp._Tracker, "CACHE_SIZE", 3)
-    problem = _ur5_like_walk(rng, 12, degree)
-    res = time_scaled_sqp(problem, max_evals=3000)
-    assert res.success
+def test_a_kink_between_two_maxima_does_not_stall(rng: np.random.Generator, degree: int) -> None:
+    """Regression of the sparse path: with one linearised row per (segment, joint,
+    derivative) the trust region collapsed 1e-4 to 3e-3 above the optimum where a peak
+    jumped between two local maxima; every local maximum is a row now. Reference: the best
+    of 6 SLSQP starts on every per-segment peak (the dense path's constraints)."""
+    problem = _ur5_like_walk(rng, 20, degree)
+    res = time_scaled_sqp(problem)
+    assert problem.n_vars > tsqp.DENSE_MAX_INTERVALS  # the sparse path
+    best = np.inf
+    for x0 in rng.uniform(problem.lower, problem.upper, (6, problem.n_vars)):
+        r = minimize(np.sum, x0, jac=np.ones_like, bounds=problem.bounds, method="SLSQP",
+                     constraints=[{"type": "ineq",
+                                   "fun": lambda x: 1.0 - problem.segment_ratios(x)[0][0]}],
+                     options={"maxiter": 500, "ftol": 1e-12})
+        s = problem.segment_ratios(r.x)[0].max()
+        best = min(best, r.x.sum() * s)
+    assert res.fun <= best * (1 + 1e-6)
     assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
-    assert res.fun == pytest.approx(res.x.sum())
 
 
 @pytest.mark.parametrize("degree", [3, 5])
 def test_long_random_path_with_the_default_cache(rng: np.random.Generator, degree: int) -> None:
-    """200 via points: each Jacobian batch is 200 rows, so the 4096-row cache overflows."""
+    """200 via points (the KeyError of a 4096-row cache cleared mid-Jacobian, once)."""
     problem = _ur5_like_walk(rng, 200, degree)
     res = time_scaled_sqp(problem, max_evals=9000)
-    assert res.success
-    assert res.nfev > 4096  # the cache overflowed at least once on the way
+    assert res.success and res.status == Status.CONVERGED
     assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]

@@ -2,19 +2,23 @@
 
 The paper's SQP baseline (`hstraj.optimize.sqp` on ``min sum(dt) s.t. peaks <= limits``) starts from
 a guess ({2.0, ...}), differentiates the constraints one interval at a time and works with
-the peaks of the whole trajectory, whose maximiser jumps from one segment to another. Three
-changes make the same idea an order of magnitude cheaper:
+the peaks of the whole trajectory, whose maximiser jumps from one segment to another. This
+method makes the same idea fast and keeps it fast as the path grows:
 
 1. **A computed, feasible start.** The Eq. (14) lower bounds give the shape of the timing;
    then each interval is stretched or shrunk by its own segment's tightest limit ratio
    (a few fixed-point sweeps, `saturate`), and the whole is time-scaled onto the limits.
-2. **One constraint per segment, on a common scale.** Segment i's constraint is
-   ``r_i = max_j max(v_ij / V_j, sqrt(a_ij / A_j), cbrt(j_ij / J_j)) <= 1``: every term is
-   homogeneous of degree -1 under time scaling, so the constraints are nearly linear in
-   1/dt, and a segment's own peak moves smoothly with the intervals.
-3. **Batched derivatives.** The forward-difference Jacobian of all constraints is one batch
-   of ``m + 1`` candidates through `hstraj.spline.evaluator.PeakEvaluator.peaks_batch`, not
-   ``m + 1`` separate evaluations.
+2. **Constraints per segment, joint and derivative, on a common scale.**
+   ``rho = (peak / limit) ** (1 / k) <= 1`` for velocity (k = 1), acceleration (2) and jerk
+   (3) of every joint on every segment: each is homogeneous of degree -1 under time
+   scaling, so nearly linear in 1/dt, and smooth while its maximiser stays put.
+3. **Exact sparse Jacobians** (`hstraj.spline.sensitivity.PeakSensitivity`): implicit
+   differentiation of the banded spline system and the envelope theorem at every peak,
+   with column-grouped solves whose bandwidth is checked; O(m) per Jacobian.
+4. **A subproblem that stays cheap as m grows.** Up to `DENSE_MAX_INTERVALS` intervals,
+   SLSQP (dense, quasi-Newton: few iterations, no per-call overhead); above, a sequential
+   linear program with a trust region, solved by HiGHS on sparse matrices
+   (`scipy.optimize.linprog`), whose merit is the exact time-scaled total time.
 
 The answer is time-scaled once more at the end, so it is feasible by construction (rest to
 rest). Being local, it finds the optimum of the basin its start lies in; `plan` can follow a
@@ -28,14 +32,23 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import OptimizeResult, minimize
+from scipy.optimize import OptimizeResult, linprog, minimize
 
 from hstraj.errors import PlanningError
 from hstraj.optimize.base import Status, StopRun, Tracker
+from hstraj.spline.sensitivity import PeakSensitivity
+from hstraj.timing.constraints import (
+    AccelerationLimit,
+    JerkLimit,
+    PositionRange,
+    VelocityLimit,
+)
 from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True)
@@ -43,29 +56,45 @@ class TSQPOptions:
     """Parameters of the time-scaled SQP run (the ``method="tsqp"`` options of `hstraj.solve`).
 
     Attributes:
-        max_iter: SLSQP iteration limit.
-        ftol: SLSQP's tolerance on the objective.
+        max_iter: iteration limit; None for 200 (SLSQP, short paths) or 1000 (the sparse
+            linear programs, which converge linearly where some intervals are pinned by no
+            limit).
+        ftol: SLSQP's tolerance on the objective (relative, on the predicted gain, for the
+            linear programs).
     """
 
-    max_iter: int = 200
+    max_iter: int | None = None
     ftol: float = 1e-12
 
     def __post_init__(self) -> None:
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or (
-            self.max_iter < 1
+        if self.max_iter is not None and (
+            isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int)
+            or self.max_iter < 1
         ):
-            raise PlanningError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+            raise PlanningError(f"max_iter must be an integer >= 1 or None, got {self.max_iter!r}")
         if isinstance(self.ftol, bool) or not isinstance(self.ftol, (int, float)) or not (
             math.isfinite(self.ftol) and self.ftol > 0
         ):
             raise PlanningError(f"ftol must be a finite number > 0, got {self.ftol!r}")
 
+#: Up to this many intervals the subproblem is SLSQP's dense one (cheapest per iteration
+#: there); above, the sparse trust-region linear program (`benchmarks/scale.py` measures both).
+DENSE_MAX_INTERVALS = 10
+#: Largest step of the linear program, relative to each interval (its trust region).
+_MAX_STEP = 0.25
+#: Stop once the accepted steps of this many iterations gained less than _STALL_RTOL of T.
+_STALL_ITERATIONS = 3
+_STALL_RTOL = 1e-9
+#: Jacobian entries below this, relative to their row (as elasticities), are left out of
+#: the linear program (they decay geometrically away from the row's segment).
+_DROP_RTOL = 1e-9
+
 
 class _Tracker(Tracker):
-    """The problem's per-segment ratios, counted, with the best time-scaled timing."""
+    """The problem's per-segment ratios, counted, with the best time-scaled timing.
 
-    #: Constraint rows kept for SLSQP's repeated calls at one point (bounded memory).
-    CACHE_SIZE = 4096
+    ``nfev`` counts candidate evaluations and Jacobians (one each); ``njev`` the Jacobians.
+    """
 
     def __init__(
         self,
@@ -77,24 +106,16 @@ class _Tracker(Tracker):
         super().__init__(max_evals, stop_below)
         self.problem = problem
         self.callback = callback
-        self._cache: dict[bytes, FloatArray] = {}
+        self.njev = 0
+        self.limits = _derivative_limits(problem)  # (3, n), inf where nothing limits it
 
-    def segment_ratios(self, dt: FloatArray) -> FloatArray:
-        """Per-segment ratios (B, m) of a batch, counted; the constraint rows are cached."""
-        return self._evaluate(dt)[0]
-
-    def _evaluate(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Ratios r (B, m) and SLSQP constraint rows ``[1 - r, -excess]`` (B, m + 1) of a batch.
-
-        The values are returned, not only cached: a caller never reads back from the cache
-        what it just evaluated, so the cache's size bound (cleared before an insert that
-        would overflow it) cannot lose a row that is about to be used.
-        """
+    def segment_ratios(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Tightest ratio of every segment r (B, m) and the position excess (B,), counted."""
         self.spend(dt.shape[0])
         r, excess = self.problem.segment_ratios(dt)
         # Every evaluated candidate, time-scaled, is a feasible timing: keep the best.
         s = r.max(axis=1) * (1.0 + SCALE_MARGIN)
-        ok = excess <= 0.0
+        ok = (excess <= 0.0) & np.isfinite(s)
         if np.any(ok):
             totals = np.where(ok, dt.sum(axis=1) * np.where(s > 0, s, 1.0), np.inf)
             k = int(np.argmin(totals))
@@ -102,23 +123,42 @@ class _Tracker(Tracker):
         if self.best_x is not None:
             self.notify(self.callback, OptimizeResult(x=self.best_x, fun=self.best_f,
                                                       nfev=self.nfev))
-        g = np.concatenate([1.0 - r, -excess[:, None]], axis=1)
-        if len(self._cache) + dt.shape[0] > self.CACHE_SIZE:
-            self._cache.clear()
-        for row, gi in zip(dt, g, strict=True):
-            self._cache[row.tobytes()] = gi
-        return r, g
+        return r, excess
 
-    def constraints(self, x: FloatArray) -> FloatArray:
-        cached = self._cache.get(x.tobytes())
-        return cached if cached is not None else self._evaluate(x[None, :])[1][0]
+    def row_jacobian(
+        self, sens: PeakSensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
+        order: IntArray, tau: FloatArray | None = None,
+    ) -> tuple[FloatArray, scipy.sparse.csr_matrix]:
+        """Rho and d rho / d dt (R, m) of the rows (segment, joint, order 1..3), counted."""
+        self.spend(1)  # one spline solve and one peak search (of the rows only)
+        self.njev += 1
+        lim = self.limits[order - 1, joint]
+        res = sens.jacobian(dt, seg, joint, order, tau=tau, scale=lim)
+        rho = (res.peak / lim) ** (1.0 / order)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            factor = np.where(res.peak > 0, rho / (order * res.peak), 0.0)
+        return rho, scipy.sparse.diags(factor) @ res.jacobian
 
-    def jacobian(self, x: FloatArray) -> FloatArray:
-        m = x.shape[0]
-        h = 1e-7 * np.maximum(1.0, np.abs(x))
-        xs = np.vstack([x, x + np.diag(h)])
-        g = self._evaluate(xs)[1]
-        return np.asarray(((g[1:] - g[0]) / h[:, None]).T.reshape(-1, m))
+
+def _derivative_limits(problem: TimingProblem) -> FloatArray:
+    """Tightest velocity, acceleration and jerk limit of each joint (3, n); inf if none."""
+    out = np.full((3, problem.n_joints), np.inf)
+    for c in problem.constraint_list:
+        if isinstance(c, (VelocityLimit, AccelerationLimit, JerkLimit)):
+            out[c.order - 1] = np.minimum(out[c.order - 1], c.limit)
+    return out
+
+
+def _sparse_eligible(problem: TimingProblem) -> bool:
+    """Whether the analytic Jacobians cover every constraint of the problem.
+
+    They do for the built-in kinematic limits and the position range, on the rest-to-rest
+    cubic or quintic; a torque or user constraint takes the dense path.
+    """
+    builtin = (VelocityLimit, AccelerationLimit, JerkLimit, PositionRange)
+    return problem.degree in (3, 5) and (
+        problem.boundary is None or problem.boundary.is_rest
+    ) and all(type(c) in builtin for c in problem.constraint_list)
 
 
 def saturate(
@@ -154,6 +194,138 @@ def saturate(
     return best if best is not None else x
 
 
+def _dense(
+    tracker: _Tracker, sens: PeakSensitivity | None, start: FloatArray, max_iter: int,
+    ftol: float,
+) -> tuple[Status, str, int]:
+    """SLSQP on the tightest ratio of every segment, forward-difference Jacobians.
+
+    For short paths (and for constraints the analytic Jacobians do not cover): one
+    constraint per segment, and the Jacobian as one batch of m + 1 candidates through the
+    batched evaluator, which at this size costs less than the analytic Jacobian (numpy's
+    per-call overhead dominates both).
+    """
+    del sens  # the analytic Jacobian does not pay at this size
+    problem = tracker.problem
+    last: dict[bytes, FloatArray] = {}
+
+    def rows(xs: FloatArray) -> FloatArray:
+        r, excess = tracker.segment_ratios(xs)
+        return np.concatenate([1.0 - r, -excess[:, None]], axis=1)
+
+    def constraints(x: FloatArray) -> FloatArray:
+        key = x.tobytes()
+        if key not in last:
+            last.clear()
+            last[key] = rows(x[None, :])[0]
+        return last[key]
+
+    def jacobian(x: FloatArray) -> FloatArray:
+        h = 1e-7 * np.maximum(1.0, np.abs(x))
+        g = rows(np.vstack([x, x + np.diag(h)]))
+        last.clear()
+        last[x.tobytes()] = g[0]
+        return np.asarray(((g[1:] - g[0]) / h[:, None]).T)
+
+    res = minimize(
+        lambda x: float(np.sum(x)), start, jac=lambda x: np.ones_like(x),
+        bounds=problem.bounds, method="SLSQP",
+        constraints=[{"type": "ineq", "fun": constraints, "jac": jacobian}],
+        options={"maxiter": max_iter, "ftol": ftol},
+    )
+    tracker.segment_ratios(np.asarray(res.x, dtype=float)[None, :])  # the last iterate
+    status = Status.CONVERGED if res.success else Status.MAX_ITER
+    return status, f"SLSQP: {res.message}", int(res.nit)
+
+
+def _sparse_lp(
+    tracker: _Tracker, sens: PeakSensitivity | None, start: FloatArray, max_iter: int,
+    ftol: float,
+) -> tuple[Status, str, int]:
+    """Sequential linear programming with a trust region (HiGHS on sparse matrices).
+
+    At a feasible, time-scaled x (every rho <= 1), the rows near their limit are linearised,
+    ``rho + J d <= 1``, and ``min sum(d)`` is solved within ``|d_i| <= radius_i`` and the
+    bounds. The step is judged by the exact merit, the time-scaled total time
+    ``sum(x + d) * max rho(x + d)``: accepted if it realises a tenth of the predicted gain
+    (then the point is time-scaled onto the limits again), else the radius shrinks.
+    """
+    problem = tracker.problem
+    if sens is None:
+        raise PlanningError("the sparse subproblem needs the analytic Jacobians")
+    lower, upper = problem.lower, problem.upper
+    n = problem.n_joints
+    x = start.copy()
+    r, _ = tracker.segment_ratios(x[None, :])
+    scale = r.max()
+    x, r = x * scale * (1 + SCALE_MARGIN), r[0] / (scale * (1 + SCALE_MARGIN))
+    f = float(x.sum())
+    delta = _MAX_STEP  # trust-region radius, relative to each interval
+    gains: list[float] = []
+    for it in range(1, max_iter + 1):
+        # Rows that a step within the trust region can bring to their limit: each ratio is
+        # homogeneous of degree -1, so shrinking intervals by delta raises it by 1/(1-delta);
+        # the margin covers the coupling of neighbouring intervals.
+        threshold = max(0.6, 1.0 - 1.5 * delta)
+        near_seg = np.flatnonzero(r > threshold)
+        # Every (joint, derivative) of those segments that something limits ...
+        seg, joint, order = (a.ravel() for a in np.meshgrid(
+            near_seg, np.arange(n), np.arange(1, 4), indexing="ij"))
+        limited = np.isfinite(tracker.limits[order - 1, joint])
+        seg, joint, order = seg[limited], joint[limited], order[limited]
+        # ... and every local maximum of those is a constraint of its own (see `extrema`).
+        row, tau, value = sens.extrema(x, seg, joint, order)
+        lim = tracker.limits[order[row] - 1, joint[row]]
+        near = (value / lim) ** (1.0 / order[row]) > threshold
+        row, tau = row[near], tau[near]
+        rho_rows, jac = tracker.row_jacobian(sens, x, seg[row], joint[row], order[row], tau)
+        jac = _drop_small(jac, x, rho_rows)
+        lo = np.maximum(-delta * x, lower - x)
+        hi = np.minimum(delta * x, upper - x)
+        # No presolve: it costs more than it saves on these small, well-scaled programs.
+        lp = linprog(np.ones_like(x), A_ub=jac, b_ub=1.0 - rho_rows,
+                     bounds=np.column_stack([lo, hi]), method="highs",
+                     options={"presolve": False})
+        if lp.status != 0:
+            return Status.FAILED, f"linear subproblem failed: {lp.message}", it
+        d = np.asarray(lp.x, dtype=float)
+        predicted = -float(d.sum())
+        if predicted <= ftol * f:
+            return Status.CONVERGED, "SLP: predicted gain below ftol", it
+        y = x + d
+        r_y, excess = tracker.segment_ratios(y[None, :])
+        s = float(r_y.max()) * (1 + SCALE_MARGIN)
+        fy = float(y.sum()) * s if excess[0] <= 0.0 and np.isfinite(s) else np.inf
+        gain = f - fy
+        if gain >= 0.1 * predicted:
+            gains.append(gain)
+            if len(gains) >= _STALL_ITERATIONS and sum(gains[-_STALL_ITERATIONS:]) <= (
+                _STALL_RTOL * fy
+            ):
+                x, f = y * s, fy
+                return Status.CONVERGED, "SLP: converged (gain below 1e-9 of T)", it
+            # Widen the radius when the model was good and the step reached it.
+            if gain >= 0.75 * predicted and np.max(np.abs(d) / x) >= 0.9 * delta:
+                delta = min(2.0 * delta, _MAX_STEP)
+            x, r, f = y * s, r_y[0] / s, fy
+        else:
+            delta = 0.25 * min(delta, float(np.max(np.abs(d) / x)))
+            if delta <= 1e-12:
+                return Status.CONVERGED, "SLP: trust region collapsed", it
+    return Status.MAX_ITER, f"SLP: iteration limit {max_iter} reached", max_iter
+
+
+def _drop_small(
+    jac: scipy.sparse.csr_matrix, x: FloatArray, rho: FloatArray
+) -> scipy.sparse.csr_matrix:
+    """The Jacobian without entries whose elasticity |J_ik| x_k is below _DROP_RTOL rho_i."""
+    coo = jac.tocoo()
+    keep = np.abs(coo.data) * x[coo.col] >= _DROP_RTOL * rho[coo.row]
+    return scipy.sparse.csr_matrix(
+        (coo.data[keep], (coo.row[keep], coo.col[keep])), shape=jac.shape
+    )
+
+
 def time_scaled_sqp(
     problem: TimingProblem,
     x0: ArrayLike | None = None,
@@ -161,7 +333,7 @@ def time_scaled_sqp(
     max_evals: int | None = 20_000,
     stop_below: float | None = None,
     callback: Callable[[OptimizeResult], object] | None = None,
-    max_iter: int = 200,
+    max_iter: int | None = None,
     ftol: float = 1e-12,
 ) -> OptimizeResult:
     """Minimise the total time of a rest-to-rest timing problem by time-scaled SQP.
@@ -169,16 +341,17 @@ def time_scaled_sqp(
     Args:
         problem: the timing problem; its boundary must be rest to rest.
         x0: start intervals (m,) [s]; None for the Eq. (14) shape, saturated and time-scaled.
-        max_evals: budget of candidate evaluations (a Jacobian costs m + 1).
+        max_evals: budget of candidate evaluations plus Jacobians (each counts one).
         stop_below: stop once a feasible total time below this is found [s].
         callback: called with an `OptimizeResult` (x, fun, nfev) after every evaluation batch;
             raising `StopIteration` stops the run.
-        max_iter: SLSQP iteration limit.
-        ftol: SLSQP's tolerance on the objective.
+        max_iter: iteration limit; None for 200 (SLSQP) or 1000 (linear programs, which
+            converge linearly where some intervals are not pinned by a limit).
+        ftol: tolerance on the objective (relative for the linear-program path).
 
     Returns:
         `OptimizeResult` with x (the best feasible intervals found, time-scaled), fun (their
-        total time), success, status, message, nfev, nit, history, wall_time.
+        total time), success, status, message, nfev, njev, nit, history, wall_time.
     """
     if problem.boundary is not None and not problem.boundary.is_rest:
         raise PlanningError(
@@ -193,32 +366,24 @@ def time_scaled_sqp(
         if start.shape != (problem.n_vars,) or not np.all(np.isfinite(start) & (start > 0)):
             raise PlanningError(f"x0 must hold {problem.n_vars} positive intervals [s]")
         if x0 is None:
-            start = saturate(tracker.segment_ratios, start)
+            start = saturate(lambda d: tracker.segment_ratios(d)[0], start)
         else:
             tracker.segment_ratios(start[None, :])
         start = np.clip(tracker.best_x if tracker.best_x is not None else start,
                         problem.lower, problem.upper)
-        res = minimize(
-            lambda x: float(np.sum(x)),
-            start,
-            jac=lambda x: np.ones_like(x),
-            bounds=problem.bounds,
-            constraints=[{"type": "ineq", "fun": tracker.constraints, "jac": tracker.jacobian}],
-            method="SLSQP",
-            options={"maxiter": max_iter, "ftol": ftol},
-        )
-        nit = int(res.nit)
-        message = f"SLSQP: {res.message}"
-        status = Status.CONVERGED if res.success else Status.MAX_ITER
-        # SLSQP's last iterate, time-scaled, is a candidate too.
-        tracker.segment_ratios(np.asarray(res.x, dtype=float)[None, :])
+        dense = problem.n_vars <= DENSE_MAX_INTERVALS or not _sparse_eligible(problem)
+        sens = None if dense else PeakSensitivity(problem.q_via, problem.degree)
+        run = _dense if dense else _sparse_lp
+        limit = max_iter if max_iter is not None else (200 if dense else 1000)
+        status, message, nit = run(tracker, sens, start, limit, ftol)
     except StopRun as stop:
         status, message = stop.status, stop.message
     if tracker.best_x is None:
         return OptimizeResult(
             x=problem.lower.copy(), fun=np.inf, success=False, status=Status.FAILED,
-            message=f"no feasible timing found ({message})", nfev=tracker.nfev, nit=nit,
-            history=tracker.history(), wall_time=tracker.recorder.elapsed(),
+            message=f"no feasible timing found ({message})", nfev=tracker.nfev,
+            njev=tracker.njev, nit=nit, history=tracker.history(),
+            wall_time=tracker.recorder.elapsed(),
         )
     return OptimizeResult(
         x=tracker.best_x.copy(),
@@ -227,8 +392,8 @@ def time_scaled_sqp(
         status=status,
         message=message,
         nfev=tracker.nfev,
+        njev=tracker.njev,
         nit=nit,
         history=tracker.history(),
         wall_time=tracker.recorder.elapsed(),
     )
-

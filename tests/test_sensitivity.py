@@ -1,0 +1,118 @@
+"""Tests of the exact peak Jacobian (hstraj.spline.sensitivity).
+
+References: scipy's make_interp_spline for the knot derivatives, hstraj's batched peak
+evaluator for the peak values, and dense central finite differences of those peaks for the
+Jacobian.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import make_interp_spline
+
+import hstraj.spline.sensitivity as sensitivity
+from hstraj.spline.evaluator import PeakEvaluator
+from hstraj.spline.sensitivity import PeakSensitivity
+
+KEYS = {1: "velocity", 2: "acceleration", 3: "jerk"}
+
+
+def _walk(rng: np.random.Generator, n_via: int, n: int = 3) -> np.ndarray:
+    return np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+
+
+def _all_rows(m: int, n: int) -> tuple[np.ndarray, ...]:
+    grid = np.meshgrid(np.arange(m), np.arange(n), np.arange(1, 4), indexing="ij")
+    return tuple(g.ravel() for g in grid)
+
+
+def _peaks(ev: PeakEvaluator, dts: np.ndarray, seg, jnt, order) -> np.ndarray:
+    pk = ev.peaks_batch(dts, per_segment=True)
+    return np.stack([pk[KEYS[int(o)]][:, s, j] for s, j, o in zip(seg, jnt, order, strict=True)],
+                    axis=1)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_knot_derivatives_match_scipy(rng: np.random.Generator, degree: int) -> None:
+    q = _walk(rng, 9)
+    dt = rng.uniform(0.3, 2.0, 8)
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    ends = [(1, np.zeros(3))] + ([(2, np.zeros(3))] if degree == 5 else [])
+    ref = make_interp_spline(t, q, k=degree, bc_type=(ends, ends))
+    vel, acc = PeakSensitivity(q, degree).knot_derivatives(dt)
+    np.testing.assert_allclose(vel, ref(t, 1), atol=1e-12 * np.abs(ref(t, 1)).max())
+    if degree == 5:
+        np.testing.assert_allclose(acc, ref(t, 2), atol=1e-12 * np.abs(ref(t, 2)).max())
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+@pytest.mark.parametrize("n_via", [2, 3, 6, 31])
+def test_jacobian_matches_dense_finite_differences(
+    rng: np.random.Generator, degree: int, n_via: int
+) -> None:
+    q = _walk(rng, n_via)
+    m = n_via - 1
+    dt = rng.uniform(0.4, 1.6, m)
+    seg, jnt, order = _all_rows(m, 3)
+    res = PeakSensitivity(q, degree).jacobian(dt, seg, jnt, order)
+    ev = PeakEvaluator(q, degree)
+    np.testing.assert_allclose(res.peak, _peaks(ev, dt[None, :], seg, jnt, order)[0],
+                               rtol=1e-11, atol=1e-13)
+    h = 1e-6 * dt
+    plus = _peaks(ev, dt + np.diag(h), seg, jnt, order)
+    minus = _peaks(ev, dt - np.diag(h), seg, jnt, order)
+    fd = ((plus - minus) / (2 * h[:, None])).T  # (rows, m)
+    scale = np.abs(fd).max(axis=1, keepdims=True)
+    assert np.all(np.abs(res.jacobian.toarray() - fd) <= 1e-6 * scale + 1e-12)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_grouped_columns_equal_the_exact_inverse(
+    rng: np.random.Generator, degree: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """At 300 via points the column groups are used (stride < m); the result must equal the
+    exact inverse (every column its own group) to the checked tolerance."""
+    q = np.radians(np.cumsum(rng.uniform(-25, 25, (300, 6)), axis=0))
+    m = 299
+    dt = rng.uniform(0.2, 1.0, m)
+    seg = rng.integers(0, m, 400)
+    jnt = rng.integers(0, 6, 400)
+    order = rng.integers(1, 4, 400)
+    scale = np.radians([180.0, 300.0, 1500.0])[order - 1]
+    sens = PeakSensitivity(q, degree)
+    grouped = sens.jacobian(dt, seg, jnt, order, scale=scale)
+    assert grouped.stride < m
+    assert 0 < grouped.edge <= 1e-10
+    monkeypatch.setitem(sensitivity._START_STRIDE, degree, 10 * m)
+    exact = sens.jacobian(dt, seg, jnt, order, scale=scale)
+    assert exact.stride == m and exact.edge == 0.0
+    diff = np.abs((grouped.jacobian - exact.jacobian).toarray())
+    elasticity = diff * dt[None, :] / scale[:, None]
+    assert elasticity.max() <= 1e-9
+    # The left-out entries are many and all tiny: the sparse result is much smaller.
+    assert grouped.jacobian.nnz < 0.5 * exact.jacobian.nnz
+
+
+def test_a_failed_bandwidth_check_widens_the_groups(rng: np.random.Generator) -> None:
+    """An unreachable tolerance must end on the exact inverse, not on a wrong answer."""
+    q = np.radians(np.cumsum(rng.uniform(-25, 25, (200, 2)), axis=0))
+    dt = rng.uniform(0.2, 1.0, 199)
+    res = PeakSensitivity(q, 5).jacobian(dt, [100], [0], [2], rtol=1e-300)
+    assert res.stride == 199 and res.edge == 0.0
+
+
+def test_extrema_hold_every_local_maximum() -> None:
+    """The quintic smoothstep: |acceleration| has two equal interior maxima, |jerk| its
+    maxima at both ends; the largest extremum of each row is the peak."""
+    q = np.array([[0.0], [1.0]])
+    sens = PeakSensitivity(q, 5)
+    row, tau, value = sens.extrema([1.0], [0, 0, 0], [0, 0, 0], [1, 2, 3])
+    acc = np.sort(tau[(row == 1) & (tau > 0) & (tau < 1)])
+    np.testing.assert_allclose(acc, [0.5 - np.sqrt(3) / 6, 0.5 + np.sqrt(3) / 6], atol=1e-12)
+    np.testing.assert_allclose(value[(row == 1) & (tau > 0) & (tau < 1)], 10 / np.sqrt(3))
+    np.testing.assert_allclose(tau[(row == 0) & (tau > 0) & (tau < 1)], [0.5])
+    np.testing.assert_allclose(value[row == 2].max(), 60.0)
+    peaks = sens.jacobian([1.0], [0, 0, 0], [0, 0, 0], [1, 2, 3]).peak
+    for r in range(3):
+        assert value[row == r].max() == pytest.approx(peaks[r], rel=1e-12)
