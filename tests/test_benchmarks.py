@@ -178,3 +178,34 @@ def test_bench_export_smoke(tmp_path: Path) -> None:
     (row,) = json.loads(out.read_text())["cases"]
     assert row["samples"] > 100 and row["seconds"]["hstraj"] > 0
     assert row["max_relative_difference"] < 1e-11
+
+
+@pytest.mark.parametrize(
+    "script,args",
+    [
+        ("scale.py", ["--sizes", "6", "--degrees", "quintic", "--paper-sizes", "",
+                      "--time-limit", "5"]),
+        ("long_path_sweep.py", ["--paths", "3", "--max-via", "12", "--max-evals", "60"]),
+        ("reference_long_paths.py", ["--sizes", "4", "--forms", "cubic_clamped"]),
+    ],
+)
+def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> None:
+    """The issue-15 scripts run end to end in a tiny configuration and write their JSON."""
+    import subprocess
+    import sys
+
+    extra = ["--plot", str(tmp_path / "scale.png")] if script == "scale.py" else []
+    out = ["--out", str(tmp_path / "ref.json")] if script.startswith("reference") else [
+        "--out", str(tmp_path)]
+    subprocess.run([sys.executable, str(BENCH / script), *args, *out, *extra], check=True,
+                   capture_output=True, text=True, timeout=600)
+    written = list(tmp_path.glob("*.json"))
+    assert len(written) == 1
+    data = json.loads(written[0].read_text())
+    if script == "scale.py":
+        assert {r["method"] for r in data["runs"]} == {"tsqp", "tsqp_before", "slsqp_segments"}
+        assert all(r["feasible"] for r in data["runs"]) and (tmp_path / "scale.png").is_file()
+    elif script == "long_path_sweep.py":
+        assert data["summary"]["paths"] == 3 and data["summary"]["crashes"] == 0
+    else:
+        assert data["problems"][0]["n_via"] == 4 and data["problems"][0]["total_time"] > 0

@@ -1,6 +1,6 @@
 """Property tests of the planner: every trajectory it returns meets its limits (issue 7).
 
-For random joint via points (2 to 30, and one run with 200), random limits, both spline
+For random joint via points (2 to 30, and runs with 200 and 500), random limits, both spline
 degrees and every method, the plan returned by `hstraj.planner.plan_joints`:
 
 - passes through its via points (1e-9 rad);
@@ -661,6 +661,22 @@ def test_two_hundred_via_points(rng: np.random.Generator) -> None:
             result = _plan(problem, spline, method, 150)
             check_plan(result, problem, SPLINES[spline], 150)
             assert result.feasible
+
+
+@pytest.mark.parametrize("spline", sorted(SPLINES))
+@pytest.mark.parametrize("n_via", [500])
+def test_long_paths_meet_their_limits(n_via: int, spline: str, rng: np.random.Generator) -> None:
+    """The default method (its sparse path) on 500 via points (issue 15), with a nasty
+    stretch: a repeated via point and one joint resting for a while. (1000 via points are
+    planned in tests/test_long_paths.py with the planner's exact verdict; the independent
+    checks here cost minutes at that size.)"""
+    q = np.cumsum(rng.uniform(-0.4, 0.4, (n_via, 6)), axis=0)
+    q[n_via // 4] = q[n_via // 4 - 1]
+    q[n_via // 2 : n_via // 2 + 30, 2] = q[n_via // 2, 2]
+    problem = JointProblem(q, _limits(6, -1e3, 1e3), f"{n_via} via points")
+    result = plan_joints(q, problem.limits, spline=spline, max_evals=40)
+    check_plan(result, problem, SPLINES[spline], 40)
+    assert result.feasible
 
 
 def test_the_reference_is_not_the_code_under_test() -> None:
