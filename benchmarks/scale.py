@@ -174,7 +174,7 @@ def _run(method: str, q: np.ndarray, spline: str, limits: Limits, args: argparse
                     raise StopIteration
 
             opt = time_scaled_sqp(problem, max_evals=args.max_evals, callback=stop_tsqp)
-            nfev = int(opt.nfev + opt.get("njev", 0))
+            nfev = int(opt.nfev)  # candidates and Jacobians
         elif method == "tsqp_before":
             opt = _before_tsqp(problem, args.max_evals, args.time_limit)
             nfev = int(opt.nfev)
