@@ -51,6 +51,21 @@ def random_case(
     return q, Limits(*lim, lower, upper), str(rng.choice(["quintic", "cubic"]))
 
 
+def _write(runs: list[dict[str, Any]], args: argparse.Namespace, quiet: bool) -> None:
+    """The results so far (written after every path, so an interrupted sweep keeps them)."""
+    crashes = sum(1 for r in runs if r["crash"])
+    infeasible = sum(1 for r in runs if not r["crash"] and not r["feasible"])
+    summary = {"paths": len(runs), "crashes": crashes, "infeasible": infeasible,
+               "largest_n_via": max(r["n_via"] for r in runs),
+               "max_wall_time": max(r["wall_time"] for r in runs)}
+    data = {"description": __doc__.splitlines()[0], "seed": args.seed,
+            "max_evals": args.max_evals, "machine": C.machine_info(1), "summary": summary,
+            "runs": runs}
+    text = (f"{len(runs)} random paths (2..1000 via points): {crashes} crashes, "
+            f"{infeasible} infeasible results\n")
+    C.write_results(data, text, args.out, "long_path_sweep", quiet=quiet)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--paths", type=int, default=100)
@@ -79,18 +94,6 @@ def main() -> None:
         print(f"{k:3d} n_via {entry['n_via']:4d} n {entry['n_joints']} {spline:7s} "
               f"{'CRASH ' + entry['crash'] if entry['crash'] else 'ok'} "
               f"feasible {entry['feasible']} {entry['wall_time']:.2f} s", flush=True)
-    crashes = sum(1 for r in runs if r["crash"])
-    infeasible = sum(1 for r in runs if not r["crash"] and not r["feasible"])
-    summary = {"paths": len(runs), "crashes": crashes, "infeasible": infeasible,
-               "largest_n_via": max(r["n_via"] for r in runs),
-               "max_wall_time": max(r["wall_time"] for r in runs)}
-    data = {"description": __doc__.splitlines()[0], "seed": args.seed,
-            "max_evals": args.max_evals, "machine": C.machine_info(1), "summary": summary,
-            "runs": runs}
-    text = (f"{len(runs)} random paths (2..1000 via points): {crashes} crashes, "
-            f"{infeasible} infeasible results\n")
-    C.write_results(data, text, args.out, "long_path_sweep", quiet=False)
-
-
+        _write(runs, args, quiet=k + 1 < args.paths)
 if __name__ == "__main__":
     main()
