@@ -134,7 +134,8 @@ def _slsqp_segments(problem: TimingProblem, max_evals: int, time_limit: float) -
             state["best_f"], state["best_x"] = float(x.sum() * s), x * s
         return np.concatenate([1.0 - r[0], -excess])
 
-    start = problem.lower * problem.scale_factors(problem.lower[None, :])[0]
+    r0 = float(problem.segment_ratios(problem.lower[None, :])[0].max())
+    start = problem.lower * (r0 if r0 > 0 else 1.0)
     message = "converged"
     try:
         res = minimize(np.sum, start, jac=np.ones_like, method="SLSQP", bounds=problem.bounds,
