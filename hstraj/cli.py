@@ -21,6 +21,8 @@ from hstraj.io.outputs import DEFAULT_RATE, prepare_out, safe_dirname, write_out
 # not import the numerical stack.
 METHODS = ("tsqp", "nhs", "ihs", "hs", "sqp")
 DEFAULT_METHOD = "tsqp"
+#: Kept equal to the names in hstraj.presets.PRESETS (a test checks).
+PRESETS = ("paper",)
 
 
 def _positive_float(text: str) -> float:
@@ -54,20 +56,28 @@ def _nonnegative_int(text: str) -> int:
 
 
 def _add_planning_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--method", choices=list(METHODS), default=DEFAULT_METHOD,
-                   help="optimizer (default: tsqp, hstraj's time-scaled SQP; nhs is the "
-                        "paper's new harmony search, sqp its SQP baseline)")
+    p.add_argument("--method", choices=list(METHODS), default=None,
+                   help="optimizer (default: tsqp, hstraj's time-scaled SQP, or the preset's; "
+                        "nhs is the paper's new harmony search, sqp its SQP baseline)")
+    p.add_argument("--preset", choices=list(PRESETS), default=None,
+                   help="paper: the paper's settings read literally (method nhs, penalty "
+                        "mode, constant PAR/bw; see docs/paper-preset.md); options given "
+                        "explicitly win")
     p.add_argument("--polish", action="store_true",
                    help="refine a harmony search's best timing with tsqp at the end")
     p.add_argument("--seed", type=_nonnegative_int, default=1,
                    help="random seed; the same seed gives the same plan (default: 1)")
     p.add_argument("--max-evals", type=_positive_int, default=20_000,
-                   help="budget of candidate evaluations (default: 20000)")
+                   help="budget of candidate evaluations, a cap (default: 20000)")
+    p.add_argument("--max-iter", type=_positive_int, default=None, metavar="NI",
+                   help="improvisations NI of a harmony search, the clock of the IHS schedule "
+                        "(default: what --max-evals pays for at one evaluation each)")
     p.add_argument("--stop-below", type=_positive_float, default=None, metavar="T",
                    help="stop once the total time is below T seconds (the paper's Table V rule)")
-    p.add_argument("--limit-mode", choices=["scaled", "penalty"], default="scaled",
+    p.add_argument("--limit-mode", choices=["scaled", "penalty"], default=None,
                    help="scaled: time-scale every candidate onto its limits (default); "
-                        "penalty: the paper's, infeasible candidates penalised")
+                        "penalty: the intervals themselves, infeasible candidates penalised "
+                        "(hstraj's reading of the paper; the preset's)")
     p.add_argument("--rate", type=_positive_float, default=DEFAULT_RATE, metavar="HZ",
                    help="sample rate of trajectory.csv/json (default: 250 Hz)")
     p.add_argument("--no-html", action="store_true", help="skip animation.html")
@@ -96,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plan", help="plan a case file into result.json, samples, plots, HTML")
     p.add_argument("case", type=Path, help="the case file (TOML)")
-    p.add_argument("--spline", choices=["quintic", "cubic"], default="quintic",
+    p.add_argument("--spline", choices=["quintic", "cubic"], default=None,
                    help="spline degree (default: quintic)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: ./hstraj-out/<case name>/)")
@@ -219,15 +229,18 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return status
 
 
-def _plan_one(case: Any, args: argparse.Namespace, spline: str, robot: Any = None) -> Any:
+def _plan_one(
+    case: Any, args: argparse.Namespace, spline: str | None, robot: Any = None
+) -> Any:
     from hstraj.planner import plan
 
-    callback, close = _progress(args, f"{case.name} {spline} {args.method}")
+    label = f"{case.name} {spline or ''} {args.method or args.preset or DEFAULT_METHOD}"
+    callback, close = _progress(args, " ".join(label.split()))
     try:
         return plan(case, spline=spline, method=args.method, seed=args.seed,
                     limit_mode=args.limit_mode, max_evals=args.max_evals,
-                    stop_below=args.stop_below, callback=callback, robot=robot,
-                    polish=args.polish)
+                    max_iter=args.max_iter, stop_below=args.stop_below, callback=callback,
+                    robot=robot, polish=args.polish, preset=args.preset)
     finally:
         close()
 

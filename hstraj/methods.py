@@ -21,6 +21,7 @@ from hstraj.optimize.base import Status
 from hstraj.optimize.harmony import HarmonyOptions, harmony_search
 from hstraj.optimize.sqp import SQPOptions, sqp
 from hstraj.optimize.tsqp import TSQPOptions, time_scaled_sqp
+from hstraj.presets import get_preset, options_for, resolve
 from hstraj.result import PlanResult
 from hstraj.spline.piecewise import interpolate
 from hstraj.timing.constraints import PositionRange
@@ -49,6 +50,7 @@ class Run:
     x0: FloatArray | None
     callback: Callable[[Any], None] | None
     polish: bool
+    max_iter: int | None = None  # NI of a harmony search; None: its options' max_iter
 
 
 @dataclass(frozen=True)
@@ -86,7 +88,7 @@ def _start(problem: TimingProblem, x0: FloatArray | None, default: FloatArray) -
 
 
 def _run_tsqp(problem: TimingProblem, opts: TSQPOptions, run: Run) -> Ran:
-    if problem.boundary is not None and not problem.boundary.is_rest:
+    if not problem.rest_to_rest:
         ran = _run_sqp(problem, SQPOptions(), run)
         return replace(ran, note="tsqp needs rest-to-rest boundaries; the paper's SQP ran instead")
     opt = time_scaled_sqp(
@@ -108,17 +110,18 @@ def _run_sqp(problem: TimingProblem, opts: SQPOptions, run: Run) -> Ran:
 
 def _harmony(variant: str) -> Callable[[TimingProblem, HarmonyOptions, Run], Ran]:
     def run_harmony(problem: TimingProblem, opts: HarmonyOptions, run: Run) -> Ran:
-        # With polish, keep part of the budget for the exact local finish. The evaluation
-        # budget governs; NHS spends several evaluations per improvisation.
+        # With polish, keep part of the budget for the exact local finish. Two budgets: NI
+        # improvisations (the IHS schedule's clock) and the evaluation cap.
         reserve = min(run.max_evals // 4, 40 * (problem.n_vars + 1)) if run.polish else 0
+        ni = opts.max_iter if run.max_iter is None else int(run.max_iter)
         opts = replace(opts, max_evals=int(max(run.max_evals - reserve, 2 * opts.hms)),
-                       max_iter=None, stop_below=run.stop_below)
-        feasible = None
-        if problem.limit_mode == "penalty":
-            feasible = lambda x: bool(problem.feasible(x))  # noqa: E731
+                       max_iter=ni, stop_below=run.stop_below)
+        # Penalty mode: the penalised value says whether a candidate is feasible, so a
+        # line-search trial point costs one evaluation (no feasible() call before it).
+        floor = problem.penalty_floor if problem.limit_mode == "penalty" else None
         opt = harmony_search(
             lambda x: float(problem.objective(x)), problem.bounds, variant=variant,
-            options=opts, seed=run.seed, feasible=feasible,
+            options=opts, seed=run.seed, feasible_below=floor,
             x0=None if run.x0 is None else _start(problem, run.x0, run.x0),
             batch_func=problem.objective, callback=run.callback,
         )
@@ -154,43 +157,55 @@ METHODS: dict[str, Method] = {
 
 def solve(
     problem: TimingProblem,
-    method: str = DEFAULT_METHOD,
+    method: str | None = None,
     *,
     options: Any = None,
     seed: int | None = None,
     max_evals: int = DEFAULT_MAX_EVALS,
+    max_iter: int | None = None,
     stop_below: float | None = None,
     x0: ArrayLike | None = None,
     callback: Callable[[Any], None] | None = None,
     polish: bool = False,
+    preset: str | None = None,
 ) -> PlanResult:
     """Find the minimum-time timing of a prepared problem.
 
     Args:
         problem: the timing problem (via points, constraints, degree, boundary, limit mode).
-        method: a name of `METHODS`: "tsqp" (default), "nhs", "ihs", "hs" or "sqp".
+        method: a name of `METHODS`: "tsqp" (default), "nhs", "ihs", "hs" or "sqp"; None:
+            the default, or the preset's.
         options: the method's options (`TSQPOptions`, `HarmonyOptions` or `SQPOptions`, see
-            ``METHODS[method].options``); None for its defaults.
+            ``METHODS[method].options``); None for its defaults (or the preset's).
         seed: seed of the optimizer's random numbers (same seed, same result).
-        max_evals: budget of candidate evaluations.
+        max_evals: budget of candidate evaluations (a cap).
+        max_iter: improvisations NI of a harmony search, the clock of the IHS schedule;
+            None: ``options.max_iter``, else what max_evals pays for at one evaluation each.
         stop_below: stop as soon as the best total time is below this [s].
         x0: start intervals (n_via - 1,) [s] (SQP's start, tsqp's start, a harmony of the
             initial memory); None for each method's default.
         callback: called with the optimizer's intermediate result; raise StopIteration to stop.
         polish: after a harmony search in "scaled" mode, refine its best timing with "tsqp"
             within the remaining budget.
+        preset: "paper" for the paper's settings read literally (`hstraj.presets`): its
+            method and harmony options where none are given. The spline and the limit mode
+            are the problem's; a problem whose limit mode is not the preset's is said so in
+            the result's message.
 
     Returns:
         The `PlanResult`; ``feasible`` is the verdict of an exact final check.
 
     Raises:
-        PlanningError: unknown method, options of the wrong class, bad budget or start.
+        PlanningError: unknown method or preset, a method the preset does not cover, options
+            of the wrong class, bad budget or start.
     """
     if not isinstance(problem, TimingProblem):
         raise PlanningError(f"solve needs a hstraj.TimingProblem, got {type(problem).__name__}")
+    method = resolve(preset, method=method, default_method=DEFAULT_METHOD).method
     entry = METHODS.get(method) if isinstance(method, str) else None
     if entry is None:
         raise PlanningError(f"method must be one of {tuple(METHODS)}, got {method!r}")
+    options = options_for(preset, entry.options, options)
     if options is None:
         options = entry.options()
     elif not isinstance(options, entry.options):
@@ -202,14 +217,23 @@ def solve(
         max_evals < 1
     ):
         raise PlanningError(f"max_evals must be a positive integer, got {max_evals!r}")
+    if max_iter is not None and (
+        isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1
+    ):
+        raise PlanningError(f"max_iter must be a positive integer or None, got {max_iter!r}")
     if stop_below is not None and not (np.isfinite(stop_below) and stop_below > 0):
         raise PlanningError(f"stop_below must be a positive number of seconds, got {stop_below}")
     start = None if x0 is None else np.asarray(x0, dtype=float)
-    run = Run(seed, int(max_evals), stop_below, start, callback, bool(polish))
+    run = Run(seed, int(max_evals), stop_below, start, callback, bool(polish), max_iter)
     begin = time.perf_counter()
     ran = entry.run(problem, options, run)
     wall = time.perf_counter() - begin
-    return _finish(problem, ran, method, seed, wall)
+    if preset is not None and problem.limit_mode != get_preset(preset).limit_mode:
+        ran = replace(ran, note="; ".join(filter(None, [ran.note, (
+            f"preset {preset!r} reads the intervals themselves (limit_mode="
+            f"{get_preset(preset).limit_mode!r}); this problem's is {problem.limit_mode!r}")])))
+    result = _finish(problem, ran, method, seed, wall)
+    return replace(result, preset=preset) if preset is not None else result
 
 
 def _finish(
@@ -217,7 +241,7 @@ def _finish(
 ) -> PlanResult:
     """The exact final check on a spline built afresh, not on the optimizer's numbers."""
     q_via, degree, boundary = problem.q_via, problem.degree, problem.boundary
-    rest = boundary is None or boundary.is_rest
+    rest = problem.rest_to_rest  # at rest in everything the spline form honours
     dt, notes = ran.dt, [ran.note] if ran.note else []
     try:
         spline = interpolate(q_via, dt, degree, boundary)

@@ -19,7 +19,9 @@ from hstraj.errors import CaseError, PlanningError
 from hstraj.io.case import Case, load_case
 from hstraj.methods import DEFAULT_MAX_EVALS, DEFAULT_METHOD, PAPER_SQP_START, solve
 from hstraj.methods import METHODS as _REGISTRY
+from hstraj.presets import resolve
 from hstraj.result import PlanResult
+from hstraj.spline.hermite import boundary_is_rest
 from hstraj.timing.constraints import Constraint
 from hstraj.timing.limits import Boundary, Limits
 from hstraj.timing.problem import LIMIT_MODES, TimingProblem
@@ -54,11 +56,12 @@ SPLINES = {"cubic": 3, "quintic": 5}
 def plan(
     case: Case | str | Path,
     *,
-    spline: str = "quintic",
-    method: str = DEFAULT_METHOD,
+    spline: str | None = None,
+    method: str | None = None,
     seed: int | None = None,
-    limit_mode: str = DEFAULT_LIMIT_MODE,
+    limit_mode: str | None = None,
     max_evals: int = DEFAULT_MAX_EVALS,
+    max_iter: int | None = None,
     stop_below: float | None = None,
     options: Any = None,
     upper: ArrayLike | None = None,
@@ -66,6 +69,7 @@ def plan(
     robot: Robot | None = None,
     callback: Callable[[Any], None] | None = None,
     polish: bool = False,
+    preset: str | None = None,
 ) -> PlanResult:
     """Plan the minimum-time trajectory of a case.
 
@@ -74,14 +78,18 @@ def plan(
 
     Args:
         case: a `Case`, or the path of a TOML case file.
-        spline: "quintic" or "cubic".
-        method: "tsqp" (default: hstraj's time-scaled SQP, see `hstraj.optimize.tsqp`), "nhs" (the
-            paper's new HS), "ihs", "hs" or "sqp" (the paper's SQP baseline).
+        spline: "quintic" (default) or "cubic".
+        method: "tsqp" (default: hstraj's time-scaled SQP, see `hstraj.optimize.tsqp`), "nhs"
+            (the paper's new HS), "ihs", "hs" or "sqp" (the paper's SQP baseline).
         seed: seed of the optimizer's random numbers (same seed, same result).
         limit_mode: "scaled" (default; time scaling, feasible by construction) or "penalty"
-            (the paper's: infeasible candidates rank below feasible ones). Non rest-to-rest
-            boundaries use "penalty".
-        max_evals: budget of candidate evaluations.
+            (the intervals themselves; infeasible candidates penalised, hstraj's reading of
+            the paper, which does not say how it treats them). Non rest-to-rest boundaries
+            use "penalty".
+        max_evals: budget of candidate evaluations (a cap).
+        max_iter: improvisations NI of a harmony search, also the clock of the IHS schedule
+            ("ihs", "nhs"); None: ``options.max_iter``, else what max_evals pays for at one
+            evaluation per improvisation.
         stop_below: stop as soon as the best total time is below this [s] (Table V rule).
         options: the method's options (`hstraj.methods.METHODS[method].options`: `TSQPOptions`,
             `HarmonyOptions` (defaults: the paper's H=10, HMCR=0.95, PAR=0.35, bw=0.1) or
@@ -93,6 +101,9 @@ def plan(
         callback: called with the optimizer's intermediate result; raise StopIteration to stop.
         polish: after a harmony search ("nhs", "ihs", "hs") in "scaled" mode, refine its best
             timing with "tsqp" within the remaining budget.
+        preset: "paper" for the paper's settings read literally (`hstraj.presets`,
+            docs/paper-preset.md): method "nhs", quintic, "penalty", constant PAR/bw,
+            feasibility-only line search, SQP from {2.0, ...}; arguments given explicitly win.
 
     Returns:
         The plan; ``feasible`` is the verdict of an exact final check.
@@ -123,6 +134,7 @@ def plan(
         seed=seed,
         limit_mode=limit_mode,
         max_evals=max_evals,
+        max_iter=max_iter,
         stop_below=stop_below,
         options=options,
         upper=upper,
@@ -132,6 +144,7 @@ def plan(
         robot=robot,
         callback=callback,
         polish=polish,
+        preset=preset,
     )
     if ik_note:
         result = replace(result, message=f"{result.message}; {ik_note}" if result.message
@@ -243,12 +256,13 @@ def plan_joints(
     q_via: ArrayLike,
     limits: Limits | Sequence[Constraint],
     *,
-    spline: str = "quintic",
+    spline: str | None = None,
     boundary: Boundary | None = None,
-    method: str = DEFAULT_METHOD,
+    method: str | None = None,
     seed: int | None = None,
-    limit_mode: str = DEFAULT_LIMIT_MODE,
+    limit_mode: str | None = None,
     max_evals: int = DEFAULT_MAX_EVALS,
+    max_iter: int | None = None,
     stop_below: float | None = None,
     options: Any = None,
     upper: ArrayLike | None = None,
@@ -258,6 +272,7 @@ def plan_joints(
     robot: Robot | None = None,
     callback: Callable[[Any], None] | None = None,
     polish: bool = False,
+    preset: str | None = None,
 ) -> PlanResult:
     """Plan the minimum-time timing of joint via points (no robot model needed).
 
@@ -267,18 +282,20 @@ def plan_joints(
     Args:
         q_via: joint via points (n_via, n_joints) [rad].
         limits: joint limits, or a list of constraints (built-in or your own).
-        spline: "quintic" or "cubic".
+        spline: as in `plan`.
         boundary: boundary velocities/accelerations; None for rest to rest.
         method: as in `plan`.
         seed: as in `plan`.
         limit_mode: as in `plan`.
         max_evals: as in `plan`.
+        max_iter: as in `plan`.
         stop_below: as in `plan`.
         options: as in `plan`.
         upper: as in `plan`.
         x0: as in `plan`.
         callback: as in `plan`.
         polish: as in `plan`.
+        preset: as in `plan`.
         joint_names: names of the joints (default joint_1 ... joint_n).
         case_name: label of the result.
         robot: the robot, kept in the result for animation.
@@ -286,6 +303,10 @@ def plan_joints(
     Returns:
         The plan.
     """
+    cfg = resolve(preset, method=method, spline=spline, limit_mode=limit_mode,
+                  default_method=DEFAULT_METHOD, default_spline="quintic",
+                  default_limit_mode=DEFAULT_LIMIT_MODE)
+    method, spline, limit_mode = cfg.method, cfg.spline, cfg.limit_mode
     if spline not in SPLINES:
         raise PlanningError(f"spline must be one of {sorted(SPLINES)}, got {spline!r}")
     if method not in METHODS:
@@ -297,8 +318,8 @@ def plan_joints(
         raise PlanningError(f"q_via must have shape (n_via >= 2, n_joints), got {q.shape}")
     if not np.all(np.isfinite(q)):
         raise PlanningError("q_via holds NaN or inf")
-    if boundary is not None and boundary.is_rest:
-        boundary = None
+    if spline in SPLINES and boundary_is_rest(boundary, SPLINES[spline]):
+        boundary = None  # at rest in everything the spline form honours
     if boundary is not None and limit_mode == "scaled":
         limit_mode = "penalty"  # time scaling needs rest-to-rest boundaries
     problem = TimingProblem(
@@ -306,7 +327,7 @@ def plan_joints(
         joint_names=joint_names,
     )
     result = solve(
-        problem, method, options=options, seed=seed, max_evals=max_evals,
-        stop_below=stop_below, x0=x0, callback=callback, polish=polish,
+        problem, method, options=options, seed=seed, max_evals=max_evals, max_iter=max_iter,
+        stop_below=stop_below, x0=x0, callback=callback, polish=polish, preset=preset,
     )
     return replace(result, case_name=case_name, robot=robot)

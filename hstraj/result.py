@@ -55,6 +55,7 @@ class PlanResult:
         robot: the robot, when the plan came from a case (for animation), else None.
         message: the optimizer's closing message, and what the planner did after it.
         constraints: the constraints planned against.
+        preset: the preset planned with ("paper", see `hstraj.presets`), or None.
     """
 
     case_name: str
@@ -82,6 +83,7 @@ class PlanResult:
     status: int = int(Status.FAILED)
     requested_method: str = ""
     constraints: tuple[Constraint, ...] = ()
+    preset: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The result as JSON-ready data (radians and seconds), the ``result.json`` schema."""
@@ -95,6 +97,7 @@ class PlanResult:
             "case": self.case_name,
             "spline": self.spline,
             "method": self.method,
+            "preset": self.preset,
             "requested_method": self.requested_method or self.method,
             "seed": self.seed,
             "limit_mode": self.limit_mode,

@@ -221,7 +221,10 @@ def test_linear_objective_under_peak_constraint(variant: str, rel: float) -> Non
     r = harmony_search(penalised, BOX, variant=variant, seed=15, feasible=feasible)
     assert feasible(r.x)
     assert F_STAR <= r.fun <= F_STAR * (1 + rel)
-    np.testing.assert_allclose(r.x, X_STAR, rtol=50 * rel)
+    # Near the optimum f grows with the square of the distance along the constraint, so x
+    # is known to O(sqrt(rel)) (issue 14: since the IHS schedule runs on improvisations, the
+    # NHS run ends on max_evals at 73 % of its schedule, and its x lands 5e-3 away, not 1e-3).
+    np.testing.assert_allclose(r.x, X_STAR, rtol=max(50 * rel, 2 * math.sqrt(rel)))
     if variant == "nhs":
         assert r.ncon > 0  # the local search used the predicate
     else:
@@ -565,3 +568,130 @@ def test_history_is_monotone_and_ends_at_the_result(rng: np.random.Generator) ->
 def test_history_checks_lengths() -> None:
     with pytest.raises(PlanningError, match="one length"):
         History(np.arange(3), np.zeros(2), np.zeros(3))
+
+
+# -- issue 14: the IHS schedule runs on improvisations; one evaluation per trial point -------
+
+
+def test_ihs_schedule_values_at_given_improvisation_counts() -> None:
+    from hstraj.optimize.harmony import ihs_schedule
+
+    o = opts(par_min=0.2, par_max=0.9, bw_max=0.1, bw_min=1e-4, max_iter=1000)
+    # Mahdavi et al. (2007), worked by hand: PAR linear, bw geometric between the ends.
+    par, bw = ihs_schedule(o, [0, 250, 500, 1000, 2000])
+    np.testing.assert_allclose(par, [0.2, 0.375, 0.55, 0.9, 0.9], rtol=1e-14)
+    np.testing.assert_allclose(bw, [0.1, 0.1 * 1e-3**0.25, 1e-2 * 10**-0.5, 1e-4, 1e-4],
+                               rtol=1e-12)
+    # NI defaults to the improvisations max_evals pays for at one evaluation each.
+    o = opts(par_min=0.0, par_max=1.0, max_iter=None, max_evals=1010)
+    assert ihs_schedule(o, 500)[0] == pytest.approx(0.5, abs=1e-15)
+
+
+def test_ihs_schedule_runs_on_improvisations_not_on_evaluations() -> None:
+    # NHS on the linear problem: every iteration's line search spends evaluations between
+    # the improvisations. The PAR and bw each improvisation used must follow t / NI with t
+    # the improvisation count alone (an evaluation clock would run ahead of it).
+    ni = 300
+    o = opts(max_iter=ni, max_evals=None, par_min=0.1, par_max=0.9, bw_max=0.2, bw_min=2e-4)
+    seen: list[tuple[int, int, float, float]] = []
+
+    def record(state) -> None:
+        seen.append((state.nit, state.nfev, state.par, state.bw))
+
+    r = harmony_search(penalised, BOX, variant="nhs", seed=31, options=o, callback=record)
+    assert r.nit == ni and r.status == Status.MAX_ITER
+    nit, nfev, par, bw = (np.array(c) for c in zip(*seen, strict=True))
+    np.testing.assert_array_equal(nit, np.arange(1, ni + 1))
+    assert nfev[-1] > 2 * ni  # the line search really did spend evaluations
+    t = nit - 1  # 0-based index of the improvisation just made
+    np.testing.assert_allclose(par, 0.1 + 0.8 * t / ni, rtol=1e-13)
+    np.testing.assert_allclose(bw, 0.2 * np.exp(np.log(1e-3) * t / ni), rtol=1e-13)
+    assert par[-1] == pytest.approx(0.1 + 0.8 * (ni - 1) / ni)  # the schedule is complete
+
+
+def test_max_evals_caps_a_run_whose_schedule_runs_on_improvisations() -> None:
+    # Two budgets: NI drives the schedule, max_evals stops the run first here, with the
+    # schedule where its improvisation count puts it (an evaluation clock would be at 1).
+    o = opts(max_iter=5000, max_evals=800, par_min=0.0, par_max=1.0)
+    last = {}
+    r = harmony_search(penalised, BOX, variant="nhs", seed=32, options=o,
+                       callback=lambda s: last.update(par=s.par, nit=s.nit))
+    assert r.status == Status.MAX_EVALS and r.nit < 800 and r.nfev <= 800
+    assert last["nit"] == r.nit
+    assert last["par"] == pytest.approx((r.nit - 1) / 5000, rel=1e-12)
+
+
+def _counting_line_search(boundary: float, ls_improve: bool):
+    """The hand-traced line search, with feasibility read off a penalised value."""
+    calls: list[np.ndarray] = []
+
+    def f(x):
+        calls.append(x.copy())
+        s = float(x.sum())
+        return s if s >= boundary else 100.0 + s  # feasible values < 100
+
+    def never(x):  # must not be called: the value says it all
+        raise AssertionError("feasible() called although feasible_below was given")
+
+    o = opts(hms=2, max_iter=1, max_evals=None, hmcr=1.0, par_min=0.0, par_max=0.0,
+             ls_improve=ls_improve)
+    r = harmony_search(f, [(0, 2), (0, 2)], variant="nhs", options=o, seed=0,
+                       feasible=never, feasible_below=100.0, x0=[[2.0, 2.0], [1.5, 1.5]])
+    return r, calls
+
+
+@pytest.mark.parametrize("ls_improve", [True, False])
+def test_line_search_evaluates_each_trial_point_once(ls_improve: bool) -> None:
+    r, calls = _counting_line_search(1.0, ls_improve)
+    # Same trace as test_nhs_line_search_hand_trace: X_best (value known, no evaluation),
+    # (1, 1) and (0.5, 0.5) accepted, (0, 0) infeasible, then ten halvings from (0.5, 0.5),
+    # all infeasible: 3 + 10 trial points, each evaluated exactly once.
+    trials = calls[2:-1]  # after the memory, before the one improvisation
+    assert len(trials) == 13
+    assert len({tuple(x) for x in trials}) == 13  # no point evaluated twice
+    assert r.ncon == 0
+    assert r.nfun == r.nfev == 2 + 13 + 1
+    np.testing.assert_array_equal(trials[0], [1.0, 1.0])
+    np.testing.assert_array_equal(trials[1], [0.5, 0.5])
+    assert r.fun == 1.0
+    np.testing.assert_array_equal(r.x, [0.5, 0.5])
+
+
+def floored(x: np.ndarray) -> float:
+    """Total 'time' if feasible (< 50 in BOX), else 100 or more: feasible iff < 100."""
+    total = float(np.sum(x))
+    return total if feasible(x) else 100.0 + total + 10.0 * (load(x) - 1.0)
+
+
+def test_feasible_below_gives_the_same_search_as_the_predicate_in_fewer_evaluations() -> None:
+    a = harmony_search(floored, BOX, variant="nhs", seed=33, feasible=feasible,
+                       options=opts(max_iter=400, max_evals=None, ls_max_evals=10**6))
+    b = harmony_search(floored, BOX, variant="nhs", seed=33, feasible_below=100.0,
+                       options=opts(max_iter=400, max_evals=None, ls_max_evals=10**6))
+    # The same decisions, bit for bit, ...
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.memory, b.memory)
+    # ... for one evaluation per trial point instead of a predicate call (every trial, X_best
+    # too) plus a func call (every feasible trial): b pays the memory, the improvisations and
+    # one call per trial point except X_best (value known), a as much in predicate calls
+    # alone, plus func on its feasible trial points.
+    assert b.ncon == 0 and a.ncon > 0
+    assert b.nfev == b.nfun <= 10 + 400 + a.ncon
+    assert a.nfun > 10 + 400  # feasible trial points evaluated a second time
+    assert b.nfev < a.nfev
+
+
+def test_reject_mode_with_feasible_below_scores_each_harmony_once() -> None:
+    f = Counter(floored)
+    r = harmony_search(f, BOX, variant="hs", seed=34, feasible_below=100.0,
+                       options=opts(max_evals=300, constraint_mode="reject"))
+    assert r.nfev == f.calls == 300 and r.ncon == 0
+    assert np.all(np.isinf(r.memory_fun) | (r.memory_fun < 50.0))
+    assert feasible(r.x)
+
+
+def test_feasible_below_must_be_a_number() -> None:
+    with pytest.raises(PlanningError, match="feasible_below"):
+        harmony_search(floored, BOX, feasible_below=float("nan"))
+    with pytest.raises(PlanningError, match="feasible_below"):
+        harmony_search(floored, BOX, feasible_below="high")  # type: ignore[arg-type]

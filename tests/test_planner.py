@@ -132,3 +132,68 @@ def test_polish_finishes_a_short_harmony_search_at_the_optimum(qh165) -> None:
     assert fine.feasible and fine.evaluations <= 600
     assert fine.total_time <= rough.total_time
     assert abs(fine.total_time - ref) <= 1e-4 * ref
+
+
+# -- issue 14 ---------------------------------------------------------------------------------
+
+Q4 = np.array([[0.0, 0.0], [0.4, -0.3], [0.9, 0.1], [1.2, 0.5]])
+LIM4 = Limits([1.0, 1.2], [2.0, 2.5], [6.0, 8.0])
+
+
+def test_penalty_line_search_evaluates_each_spline_once(monkeypatch) -> None:
+    from hstraj.spline.evaluator import PeakEvaluator
+    from hstraj.timing.problem import TimingProblem
+
+    rows: list[tuple[float, ...]] = []
+    real = PeakEvaluator.peaks_batch
+
+    def spy(self, dt, per_segment=False):
+        rows.extend(tuple(r) for r in np.atleast_2d(dt))
+        return real(self, dt, per_segment=per_segment)
+
+    def no_feasible(self, x):
+        raise AssertionError("feasible() called: the penalised value already says it")
+
+    monkeypatch.setattr(PeakEvaluator, "peaks_batch", spy)
+    monkeypatch.setattr(TimingProblem, "feasible", no_feasible)
+    for preset in (None, "paper"):
+        rows.clear()
+        r = plan_joints(Q4, LIM4, method="nhs", limit_mode="penalty", seed=9, max_evals=1500,
+                        preset=preset)
+        # Every evaluation is one spline, and feasible() was never called: no trial point
+        # pays a feasibility evaluation and then an objective one on the same spline.
+        assert len(rows) == r.evaluations
+        # The old pair showed as the same row twice in a row for every feasible trial point;
+        # what remains are identical improvisations from a collapsed memory and the final
+        # timing (8 and 1 of ~1500 here).
+        repeats = sum(a == b for a, b in zip(rows, rows[1:], strict=False))
+        assert repeats * 50 < len(rows), repeats
+
+
+def test_max_iter_is_the_improvisation_budget_of_plan() -> None:
+    seen: list[int] = []
+    r = plan_joints(Q4, LIM4, method="nhs", seed=3, max_evals=50_000, max_iter=120,
+                    callback=lambda s: seen.append(s.nit))
+    assert seen[-1] == 120 and "iteration budget" in r.message
+    assert r.evaluations < 50_000
+    with pytest.raises(PlanningError, match="max_iter"):
+        plan_joints(Q4, LIM4, method="nhs", max_iter=0)
+
+
+@pytest.mark.parametrize("method", ["tsqp", "nhs"])
+def test_cubic_rest_test_ignores_the_accelerations_it_cannot_honour(method: str) -> None:
+    # Zero end velocities, non-zero end accelerations: the paper's cubic (Eq. 9: end
+    # velocities only) starts and ends at rest, so time scaling applies; a quintic would
+    # have to honour the accelerations, so it cannot be time-scaled.
+    z, a = np.zeros(2), np.array([0.3, -0.2])
+    b = Boundary(z, z, a, -a)
+    cubic = plan_joints(Q4, LIM4, spline="cubic", boundary=b, method=method, seed=1,
+                        max_evals=1500)
+    assert cubic.limit_mode == "scaled"
+    assert "tsqp needs rest-to-rest" not in cubic.message
+    assert cubic.feasible
+    np.testing.assert_allclose(cubic.trajectory([0.0, cubic.total_time], 1), 0.0, atol=1e-12)
+    quintic = plan_joints(Q4, LIM4, spline="quintic", boundary=b, method=method, seed=1,
+                          max_evals=1500)
+    assert quintic.limit_mode == "penalty"
+    np.testing.assert_allclose(quintic.trajectory([0.0], 2)[0], a, atol=1e-9)

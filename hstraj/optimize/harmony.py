@@ -16,10 +16,18 @@ The template is ``scipy.optimize.differential_evolution(func, bounds, *, rng, ca
 the result is a `scipy.optimize.OptimizeResult`; a callback stops a run by raising
 `StopIteration`.
 
+Budgets: ``max_iter`` is the number of improvisations NI, the clock of the IHS schedule
+(Mahdavi et al.: PAR and bw of improvisation t depend on t / NI alone, see `ihs_schedule`);
+``max_evals`` is a separate cap on model evaluations. NHS's line search spends evaluations
+between improvisations, so the two budgets differ.
+
 Evaluation counting: ``nfun`` counts calls of ``func`` (each row of a ``batch_func`` call
 counts as one), ``ncon`` counts calls of ``feasible``; ``nfev = nfun + ncon`` is the number of
 model evaluations, the quantity ``max_evals`` bounds and `History.evaluations` records (for the
 timing problem both calls cost one spline evaluation; `hstraj.optimize.sqp` counts the same way).
+When func's value itself says whether a point is feasible (a penalised objective: pass
+``feasible_below``), feasibility is read off the value and every trial point of the line search
+costs one evaluation.
 """
 
 from __future__ import annotations
@@ -33,8 +41,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult
 
 from hstraj.errors import PlanningError
-from hstraj.optimize.base import HistoryRecorder, Status, parse_bounds
-from hstraj.optimize.harmony_options import HarmonyOptions
+from hstraj.optimize.base import HistoryRecorder, Status, _check_real, parse_bounds
+from hstraj.optimize.harmony_options import HarmonyOptions, ihs_schedule, improvisation_budget
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -44,7 +52,6 @@ VARIANTS = ("hs", "ihs", "nhs")
 # Random numbers are drawn for this many improvisations at a time (a fixed number, so a
 # seed gives the same stream whatever the budget).
 _BLOCK = 256
-
 
 
 def _as_float(value: Any, what: str) -> float:
@@ -108,6 +115,7 @@ class _Search:
         feasible: Callable[[FloatArray], bool] | None,
         batch_func: Callable[[FloatArray], ArrayLike] | None,
         callback: Callable[[OptimizeResult], object] | None,
+        feasible_below: float | None = None,
     ) -> None:
         self.func = func
         self.lo, self.hi = lo, hi
@@ -117,11 +125,15 @@ class _Search:
         self.opts = opts
         self.rng = rng
         self.feasible = feasible
-        self.reject = feasible is not None and opts.constraint_mode == "reject"
+        # feasible_below: func(x) < feasible_below exactly when x is feasible.
+        self.threshold = feasible_below
+        self.judged = feasible is not None or feasible_below is not None
+        self.reject = self.judged and opts.constraint_mode == "reject"
         self.batch_func = batch_func
         self.callback = callback
         self.max_evals = math.inf if opts.max_evals is None else int(opts.max_evals)
         self.max_iter = math.inf if opts.max_iter is None else int(opts.max_iter)
+        self.ni = improvisation_budget(opts)  # the IHS schedule's clock
         self.stop_below = -math.inf if opts.stop_below is None else float(opts.stop_below)
         self.nfun = 0
         self.ncon = 0
@@ -178,7 +190,7 @@ class _Search:
         self.hm[:] = rand
         self.fm[:] = math.inf
         todo = np.arange(hms)
-        if self.reject:
+        if self.reject and self.threshold is None:
             ok = np.array([self._feasible(self.hm[i].copy()) for i in range(hms)], dtype=bool)
             todo = todo[ok]
         if todo.size:
@@ -190,6 +202,8 @@ class _Search:
                 for i in todo:
                     self.nfun += 1
                     self.fm[i] = _as_float(self.func(self.hm[i].copy()), "func")
+        if self.reject and self.threshold is not None:
+            self.fm[self.fm >= self.threshold] = math.inf  # rejected: read off the value
         self._refresh_extremes()
         self.recorder.record(self.nfev, self.fm[self.ib])
         self.best_f = float(self.fm[self.ib])
@@ -205,6 +219,15 @@ class _Search:
         """
         if (x < self.lo).any() or (x > self.hi).any():
             return False, math.nan  # outside the box: rejected without an evaluation
+        if self.threshold is not None:  # one evaluation says both value and feasibility
+            if known is None:
+                if self.nfev + 1 > budget_end:
+                    return None
+                f = self._f(x)
+            else:
+                f = known
+            ok = f < self.threshold and (f < f_cur or not self.opts.ls_improve)
+            return ok, f
         need_f = known is None and (self.feasible is None or self.opts.ls_improve)
         cost = int(self.feasible is not None) + int(need_f)
         if self.nfev + cost > budget_end:
@@ -247,9 +270,10 @@ class _Search:
 
         The paper's pseudo-code, read as follows (Sec. 4, "Proposal for a new HS"):
 
-        - "X' satisfies the constraints": X' lies within the bounds, and ``feasible(X')`` if a
-          predicate is given, and func(X') < func(current point) unless ``feasible`` is given
-          with ``ls_improve=False`` (then feasibility alone, exactly as written).
+        - "X' satisfies the constraints": X' lies within the bounds, and is feasible if a
+          judge is given (``func(X') < feasible_below``: one evaluation; else
+          ``feasible(X')``), and func(X') < func(current point) unless a judge is given with
+          ``ls_improve=False`` (then feasibility alone, exactly as written).
         - StepSize starts at ``ls_step`` (1.0: the first trial point is X_best, whose value is
           known and not re-evaluated); it is "small enough" once <= ``ls_min_step``.
         - While trial points satisfy the constraints, the current point advances by
@@ -274,7 +298,7 @@ class _Search:
         x_best = self.hm[ib].copy()
         d = x_best - self.hm[iw]
         budget_end = int(min(self.max_evals, self.nfev + opts.ls_max_evals))
-        batched = self.batch_func is not None and self.feasible is None and opts.ls_batch > 1
+        batched = self.batch_func is not None and not self.judged and opts.ls_batch > 1
         cur, f_cur = self.hm[iw].copy(), f_worst
         moved = False
         step = opts.ls_step
@@ -318,23 +342,15 @@ class _Search:
         return True
 
     def _schedule(self, ahead: Any) -> tuple[Any, Any]:
-        """PAR and bw of the improvisation ``ahead`` iterations from now (int or array).
+        """PAR and bw of the improvisation ``ahead`` improvisations from now (int or array).
 
-        IHS (Mahdavi et al. 2007): PAR(t) = PARmin + (PARmax - PARmin) t / NI and
-        bw(t) = bwmax exp(ln(bwmin / bwmax) t / NI); t / NI is read as the fraction of the
-        budget used, max(iterations / max_iter, evaluations / max_evals), with one evaluation
-        per improvisation ahead. HS: the constants PAR and bw.
+        IHS/NHS: `ihs_schedule` at t = nit + ahead, on the number of improvisations alone
+        (not on evaluations: NHS's line search does not advance the clock). HS: the
+        constants PAR and bw.
         """
-        opts = self.opts
         if self.variant == "hs":
-            return opts.par, opts.bw
-        frac = np.minimum(
-            np.maximum((self.nit + ahead) / self.max_iter, (self.nfev + ahead) / self.max_evals),
-            1.0,
-        )
-        par = opts.par_min + (opts.par_max - opts.par_min) * frac
-        bw = opts.bw_max * np.exp(math.log(opts.bw_min / opts.bw_max) * frac)
-        return par, bw
+            return self.opts.par, self.opts.bw
+        return ihs_schedule(self.opts, self.nit + ahead, self.ni)
 
     # -- Steps 3-6 of HS / Steps 4-6 of NHS -------------------------------------------
     def run(self) -> tuple[Status, str]:
@@ -346,13 +362,8 @@ class _Search:
         bw_unit = self.span if opts.bw_mode == "relative" else np.ones(k)
         cols = np.arange(k)
         nhs = self.variant == "nhs"
-        # PAR and bw can be computed a block ahead unless the evaluations per improvisation
-        # vary (NHS line search, rejection); the values are the same either way.
-        ahead = self.variant == "hs" or not (nhs or self.reject)
         conv_tol = opts.conv_tol
-        cost = 2 if self.reject else 1
-        step_buf = np.empty(k)
-        mask_buf = np.empty(k, dtype=bool)
+        cost = 2 if self.reject and self.threshold is None else 1
         changed = True
         t = _BLOCK
         while True:
@@ -374,8 +385,6 @@ class _Search:
                 changed |= self.local_search()
                 if self.best_f < self.stop_below or self.nfev + cost > self.max_evals:
                     continue  # let the checks above report why the run ends
-            if not ahead:
-                par_t, bw_t = self._schedule(0)
 
             if t == _BLOCK:
                 # Random numbers for the next _BLOCK improvisations, drawn in a fixed order.
@@ -384,28 +393,30 @@ class _Search:
                 u_par = rng.random((_BLOCK, k))
                 u_bw = (rng.random((_BLOCK, k)) * 2.0 - 1.0) * bw_unit
                 rand_sel = lo + rng.random((_BLOCK, k)) * self.span
-                if ahead:  # PAR and bw of the whole block are known: pitch steps too
-                    par_b, bw_b = self._schedule(np.arange(_BLOCK)[:, None])
-                    u_bw *= bw_b * (u_par < par_b)
+                # PAR and bw depend on the improvisation count alone: the pitch steps of the
+                # whole block are known (pitch adjustment: x_i += u * bw with probability PAR).
+                par_b, bw_b = self._schedule(np.arange(_BLOCK)[:, None])
+                u_bw *= bw_b * (u_par < par_b)
                 t = 0
 
             # Step 3 (Step 4 of NHS): improvise a new harmony.
             x = hm_flat.take(rows[t])  # memory consideration: x_i from a random harmony
-            if ahead:
-                x += u_bw[t]
-            else:  # pitch adjustment: x_i += u * bw with probability PAR
-                np.multiply(u_bw[t], bw_t, out=step_buf)
-                np.less(u_par[t], par_t, out=mask_buf)
-                step_buf *= mask_buf
-                x += step_buf
+            x += u_bw[t]  # pitch adjustment
             np.copyto(x, rand_sel[t], where=memory_pick[t])  # random selection
             np.maximum(x, lo, out=x)  # a pitch adjustment may leave the box: clip
             np.minimum(x, hi, out=x)
             t += 1
 
-            if self.reject:
+            if self.reject and self.threshold is None:
                 self.ncon += 1
                 f = self._f(x) if self.feasible(x) else math.inf  # type: ignore[misc]
+            elif self.reject:  # one evaluation; a value at or above the threshold: rejected
+                self.nfun += 1
+                f = _as_float(func(x), "func")
+                if f >= self.threshold:  # type: ignore[operator]
+                    f = math.inf
+                if f < self.best_f:
+                    self._found(f)
             else:
                 self.nfun += 1
                 f = float(func(x))
@@ -427,12 +438,19 @@ class _Search:
                     return Status.CALLBACK, "stopped by the callback"
 
     def intermediate(self) -> OptimizeResult:
-        """The state after an iteration, as passed to the callback."""
+        """The state after an improvisation, as passed to the callback.
+
+        Holds the best harmony (x, fun), nit, nfev, and the PAR and bw that improvisation
+        used (par, bw).
+        """
+        par, bw = self._schedule(-1)
         return OptimizeResult(
             x=self.hm[self.ib].copy(),
             fun=float(self.fm[self.ib]),
             nit=self.nit,
             nfev=self.nfev,
+            par=float(par),
+            bw=float(bw),
         )
 
 
@@ -447,6 +465,7 @@ def harmony_search(
     x0: ArrayLike | None = None,
     callback: Callable[[OptimizeResult], object] | None = None,
     batch_func: Callable[[FloatArray], ArrayLike] | None = None,
+    feasible_below: float | None = None,
 ) -> OptimizeResult:
     """Minimise func over a box by harmony search.
 
@@ -464,9 +483,15 @@ def harmony_search(
         x0: harmonies (k,) or (m, k), m <= hms, put into the initial memory in place of the
             first m random ones; inside the bounds.
         callback: called after every improvisation with an `OptimizeResult` (x, fun, nit,
-            nfev) of the best harmony; raising `StopIteration` ends the run.
+            nfev) of the best harmony, and the par and bw of that improvisation; raising
+            `StopIteration` ends the run.
         batch_func: optional batched objective F(X (B, k)) -> (B,) equal to func row by row;
-            used for the initial memory and (``ls_batch > 1``) the NHS line search.
+            used for the initial memory and (``ls_batch > 1``, no feasibility judge) the NHS
+            line search.
+        feasible_below: for a penalised func: ``func(x) < feasible_below`` exactly when x is
+            feasible. Feasibility is then read off func's value, so each trial point of the
+            NHS line search (and each harmony in ``"reject"`` mode) costs one evaluation;
+            ``feasible`` is not called. None: use ``feasible``.
 
     Returns:
         `OptimizeResult` with x (k,), fun, success (a finite value was found), status
@@ -483,8 +508,15 @@ def harmony_search(
         raise PlanningError(f"options must be HarmonyOptions, got {type(opts).__name__}")
     if not callable(func):
         raise PlanningError("func must be callable")
-    if opts.constraint_mode == "reject" and feasible is None:
-        raise PlanningError("constraint_mode='reject' needs a feasible(x) predicate")
+    if feasible_below is not None:
+        thr = _check_real(feasible_below, "feasible_below")
+        if math.isnan(thr):
+            raise PlanningError("feasible_below must be a number or None, got NaN")
+        feasible_below = thr
+    if opts.constraint_mode == "reject" and feasible is None and feasible_below is None:
+        raise PlanningError(
+            "constraint_mode='reject' needs a feasible(x) predicate or feasible_below"
+        )
     lo, hi = parse_bounds(bounds)
     rows = _initial_rows(x0, lo, hi, opts.hms)
     if isinstance(seed, np.random.Generator):
@@ -495,7 +527,9 @@ def harmony_search(
         except (TypeError, ValueError) as exc:
             raise PlanningError(f"seed must be an int, a Generator or None: {exc}") from None
 
-    search = _Search(func, lo, hi, variant, opts, rng, feasible, batch_func, callback)
+    search = _Search(
+        func, lo, hi, variant, opts, rng, feasible, batch_func, callback, feasible_below
+    )
     search.initialise(rows)
     status, message = search.run()
 
@@ -543,6 +577,8 @@ __all__ = [
     "HarmonyOptions",
     "harmony_search",
     "hs",
+    "ihs_schedule",
+    "improvisation_budget",
     "ihs",
     "nhs",
 ]

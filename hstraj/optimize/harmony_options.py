@@ -1,21 +1,21 @@
-"""`HarmonyOptions`: the parameters of the harmony searches, checked when they are made.
+"""Options of the harmony search and the IHS schedule (`hstraj.optimize.harmony`).
 
-Used by :mod:`hstraj.optimize.harmony` (``hs``, ``ihs``, ``nhs``) and by `hstraj.solve` as
-the options class of those methods.
+`HarmonyOptions` holds the parameters and budgets of one run and checks them; `ihs_schedule`
+gives PAR and bw at an improvisation count (Mahdavi et al. 2007), on the number of
+improvisations NI alone.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hstraj.errors import PlanningError
 from hstraj.optimize.base import _check_int, _check_positive, _check_rate, _check_real
-
-__all__ = ["HarmonyOptions"]
 
 
 @dataclass(frozen=True)
@@ -35,16 +35,21 @@ class HarmonyOptions:
         bw_mode: ``"absolute"``: bw, bw_min, bw_max are in the units of the variables (the
             paper: 0.1 s on intervals in seconds); ``"relative"``: they are fractions of each
             variable's range ``upper - lower``.
-        max_iter: improvisation budget NI (None: no limit; then max_evals must be set).
-        max_evals: model-evaluation budget, ``nfun + ncon`` (None: no limit; then max_iter
-            must be set). Never exceeded; must cover the initial memory (hms evaluations, or
-            2 * hms in ``"reject"`` mode). The IHS schedule runs over whichever budget binds.
+        max_iter: number of improvisations NI: the run stops after NI improvisations, and
+            the IHS schedule of ``"ihs"``/``"nhs"`` runs over them (PAR and bw of improvisation
+            t use t / NI, see `ihs_schedule`). None: NI = max_evals - hms, the improvisations
+            max_evals pays for at one evaluation each (so for HS and IHS the evaluation budget
+            binds as before; NHS's line search costs more per improvisation and, unless NI is
+            set, ends on max_evals before its schedule is done).
+        max_evals: model-evaluation budget, ``nfun + ncon``: a cap, separate from NI (None: no
+            cap; then max_iter must be set). Never exceeded; must cover the initial memory (hms
+            evaluations, or 2 * hms in ``"reject"`` mode).
         stop_below: stop as soon as the best objective is < this value (None: never).
         conv_tol: Step 6: stop when the best and the worst harmony differ by at most conv_tol
             times the variable's range in every variable (0: identical). Default None (off):
             the NHS local search copies points next to X_best into the memory, so best and
-            worst meet within about hms iterations, long before the search is done (on the
-            test problems NHS then stops 10-1000 times short of the optimum).
+            worst meet within a few dozen to about a hundred improvisations, even with
+            conv_tol=0, long before the search is done (`benchmarks/step6.py`).
         constraint_mode: ``"penalty"``: func handles infeasible points itself (returns a
             penalised value or inf) and ``feasible`` only steers the NHS local search;
             ``"reject"``: a harmony with ``feasible(x)`` False is rejected without calling
@@ -54,10 +59,10 @@ class HarmonyOptions:
         ls_min_step: NHS: StepSize is "small enough" once it is <= this (default 2**-10: ten
             halvings, the end point lies within 0.1 % of |D| of the feasible boundary).
         ls_max_evals: NHS: at most this many model evaluations per line search.
-        ls_improve: NHS with a ``feasible`` predicate: also require every accepted step to
-            lower func. Needed for a non-linear objective; for a linear one (the timing
-            problem's total time) it is implied along D and False saves one func call per
-            trial point (func is then called once, at the end point). Without ``feasible``
+        ls_improve: NHS with a ``feasible`` predicate or ``feasible_below``: also require
+            every accepted step to lower func (hstraj's reading). False: feasibility alone, as
+            the paper's pseudo-code is written ("X' satisfies the constraints"); with a
+            ``feasible`` predicate func is then called once, at the end point. Without either,
             improvement is always required.
         ls_batch: NHS with ``batch_func`` and no ``feasible``: evaluate up to this many
             consecutive forward steps of the line search in one batch call (1: one at a time,
@@ -135,3 +140,35 @@ class HarmonyOptions:
         if not isinstance(self.ls_improve, (bool, np.bool_)):
             raise PlanningError(f"ls_improve must be True or False, got {self.ls_improve!r}")
         _check_int(self.ls_batch, "ls_batch", 1)
+
+
+def improvisation_budget(opts: HarmonyOptions) -> int:
+    """NI of a run with these options: ``max_iter``, else ``max_evals - hms`` (at least 1)."""
+    if opts.max_iter is not None:
+        return int(opts.max_iter)
+    return max(int(opts.max_evals) - opts.hms, 1)  # type: ignore[arg-type]
+
+
+def ihs_schedule(opts: HarmonyOptions, t: ArrayLike, ni: int | None = None) -> tuple[Any, Any]:
+    """PAR and bw of the IHS schedule at improvisation t (Mahdavi et al. 2007).
+
+    ``PAR(t) = PAR_min + (PAR_max - PAR_min) t / NI`` and
+    ``bw(t) = bw_max exp(ln(bw_min / bw_max) t / NI)``, t = 0 for the first improvisation;
+    t / NI is clipped to [0, 1].
+
+    Args:
+        opts: the options (par_min, par_max, bw_min, bw_max; NI from max_iter or max_evals).
+        t: improvisation index (0-based), int or array.
+        ni: the number of improvisations NI; None: `improvisation_budget` of opts.
+
+    Returns:
+        (PAR, bw), each shaped like t; bw in the unit of ``bw_mode``.
+    """
+    n = improvisation_budget(opts) if ni is None else int(ni)
+    frac = np.clip(np.asarray(t, dtype=float) / n, 0.0, 1.0)
+    par = opts.par_min + (opts.par_max - opts.par_min) * frac
+    bw = opts.bw_max * np.exp(math.log(opts.bw_min / opts.bw_max) * frac)
+    return par, bw
+
+
+__all__ = ["HarmonyOptions", "ihs_schedule", "improvisation_budget"]

@@ -353,7 +353,7 @@ def time_scaled_sqp(
         `OptimizeResult` with x (the best feasible intervals found, time-scaled), fun (their
         total time), success, status, message, nfev, njev, nit, history, wall_time.
     """
-    if problem.boundary is not None and not problem.boundary.is_rest:
+    if not problem.rest_to_rest:
         raise PlanningError(
             "time_scaled_sqp needs rest-to-rest boundaries; use method='sqp' for others"
         )

@@ -135,6 +135,29 @@ def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
     return arr
 
 
+#: The boundary quantities each spline form honours (Eq. 9): the cubic its end velocities
+#: only, the quintic its end velocities and accelerations.
+HONOURED_BOUNDARY: dict[int, frozenset[str]] = {
+    3: frozenset({"velocity"}),
+    5: frozenset({"velocity", "acceleration"}),
+}
+
+
+def honoured_boundary(degree: int) -> frozenset[str]:
+    """The boundary quantities ("velocity", "acceleration") a spline form honours."""
+    _check_degree(degree)
+    return HONOURED_BOUNDARY[degree]
+
+
+def boundary_is_rest(boundary: Boundary | None, degree: int) -> bool:
+    """Whether the spline starts and ends at rest: zero in every quantity its form honours.
+
+    A cubic with zero end velocities is at rest whatever end accelerations the boundary
+    states, since it cannot impose them (time scaling then stays exact).
+    """
+    return boundary is None or boundary.is_rest_for(honoured_boundary(degree))
+
+
 def _boundary_arrays(
     boundary: Boundary | None, n_joints: int, degree: int
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, bool]:
@@ -147,13 +170,11 @@ def _boundary_arrays(
             f"boundary is for {boundary.n_joints} joints but q_via has {n_joints} joints"
         )
     v0, v1 = boundary.start_velocity, boundary.end_velocity
-    if degree == 5:
+    if "acceleration" in honoured_boundary(degree):
         a0, a1 = boundary.start_acceleration, boundary.end_acceleration
-        rest = boundary.is_rest
     else:  # Eq. (9): the cubic uses the boundary velocities only
         a0 = a1 = np.zeros(n_joints)
-        rest = not (np.any(v0) or np.any(v1))
-    return v0, v1, a0, a1, rest
+    return v0, v1, a0, a1, boundary_is_rest(boundary, degree)
 
 
 

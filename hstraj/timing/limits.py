@@ -6,6 +6,7 @@ built-in constraint objects of `hstraj.timing.constraints` that the timing probl
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -138,6 +139,20 @@ class Boundary:
     def n_joints(self) -> int:
         """Number of joints."""
         return int(self.start_velocity.shape[0])
+
+    def is_rest_for(self, honoured: Iterable[str]) -> bool:
+        """True when every honoured quantity ("velocity", "acceleration") is zero at both ends.
+
+        A spline form that honours only the end velocities (the paper's cubic) is at rest
+        when they are zero, whatever accelerations the boundary states.
+        """
+        names = set(honoured)
+        unknown = names - {"velocity", "acceleration"}
+        if unknown:
+            raise CaseError(f"unknown boundary quantities {sorted(unknown)}", key="boundary")
+        return not any(
+            np.any(getattr(self, f"{end}_{name}")) for name in names for end in ("start", "end")
+        )
 
     @property
     def is_rest(self) -> bool:

@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import PlanningError, SplineError
 from hstraj.spline.evaluator import PeakEvaluator
+from hstraj.spline.hermite import boundary_is_rest
 from hstraj.timing.constraints import RATIO_TOL, Constraint, SegmentBatch, VelocityLimit, root
 from hstraj.timing.limits import Boundary, Limits
 
@@ -123,7 +124,9 @@ class TimingProblem:
         self.joint_names = names
         if limit_mode not in LIMIT_MODES:
             raise PlanningError(f"limit_mode must be one of {LIMIT_MODES}, got {limit_mode!r}")
-        if boundary is not None and not boundary.is_rest and limit_mode == "scaled":
+        # Rest is judged by what the spline form honours (a cubic ignores end accelerations).
+        self.rest_to_rest = boundary_is_rest(boundary, degree)
+        if not self.rest_to_rest and limit_mode == "scaled":
             raise PlanningError(
                 "limit_mode='scaled' needs rest-to-rest boundaries (time scaling would change "
                 "a non-zero boundary velocity or acceleration); use limit_mode='penalty'"
@@ -181,7 +184,7 @@ class TimingProblem:
 
     def _feasible_stretch(self, shape: FloatArray) -> FloatArray:
         """The shape made feasible (m,) [s], or inf where no stretch of it is."""
-        if self.boundary is None or self.boundary.is_rest:
+        if self.rest_to_rest:
             r = self.segment_ratios(shape[None, :])[0].max()
             return shape * (r if r > 0 else 1.0)
         dt = shape.copy()
@@ -322,14 +325,24 @@ class TimingProblem:
             self.observer(ev.dt, ev.total_time, ev.feasible)
         return ev
 
+    @property
+    def penalty_floor(self) -> float:
+        """The least objective value of an infeasible candidate (hstraj's penalty).
+
+        Every feasible total time in the box is below it (<= sum(upper), half of it at most),
+        so in ``"penalty"`` mode ``objective(x) < penalty_floor`` exactly when x is feasible.
+        """
+        return float(self.upper.sum() * self.n_vars * 2.0)  # `objective` at no violation
+
     def objective(self, x: ArrayLike) -> float | FloatArray:
         """Objective of one candidate (m,) (a float) or of a batch (B, m) (an array (B,)).
 
         The total time if feasible, else a penalty above any feasible total time in the box
-        that grows with the violation.
+        (at least `penalty_floor`) that grows with the violation.
         """
         arr = np.asarray(x, dtype=float)
         ev = self.evaluate(arr)
+        # (sum(upper) n) (2 + violation) >= penalty_floor, rounding included.
         penalty = self.upper.sum() * self.n_vars * (
             2.0 + np.maximum(ev.ratio - 1.0, 0.0) + ev.excess
         )
@@ -384,7 +397,7 @@ class TimingProblem:
         self.evaluations += d.shape[0]
         if self.observer is not None:
             worst = r.max(axis=1)
-            if self.boundary is None or self.boundary.is_rest:
+            if self.rest_to_rest:
                 # Stretching by s* = max_i r_i makes any candidate feasible with its
                 # tightest limit touching (the "scaled" reading, as `evaluate` gives it).
                 s = np.where(worst > 0, worst, 1.0) * (1.0 + SCALE_MARGIN)
