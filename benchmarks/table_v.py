@@ -2,22 +2,30 @@
 
 Chen et al. (2013), Sec. 5: each program ran ten times and stopped once the total time of the
 quintic trajectory was below 6.3 s; the mean run times were SQP 112.8 s, HS 87.4 s and new HS
-73.1 s on an Intel Pentium dual-core 2.50 GHz. This script runs every method of
-`hstraj.planner.METHODS` (and the default method) ten times on the QH165 quintic case, each
-stopping once T < ``[reference] stop_below`` of the case (the paper's rule moved to this
-case), in both limit-handling modes ("scaled" and "penalty"), and records:
+73.1 s on an Intel Pentium dual-core 2.50 GHz. This script runs, on the QH165 quintic case,
+each stopping once T < ``[reference] stop_below`` of the case (the paper's rule moved to this
+case), two set-ups side by side (``--setups``):
 
-- Table V proper: the wall time of each run, its mean, the evaluations spent, whether the
-  stop rule was met within a generous budget, and the ratios of the means (e.g. NHS / SQP)
-  beside the paper's;
-- the final total time after a fixed evaluation budget (median, best, worst over seeds).
+- ``paper``: the literal preset (`hstraj.presets.PAPER`, ``preset="paper"``: the intervals
+  themselves with a penalty, constant PAR 0.35 and bw 0.1 s for HS and NHS, a line search
+  that accepts feasible points) for the paper's three methods SQP, HS and NHS;
+- ``hstraj``: hstraj's defaults (time-scaled candidates, ``limit_mode="scaled"``; IHS schedule
+  for IHS and NHS) for every method of `hstraj.planner.METHODS`, tsqp (the default) included;
+- ``penalty`` (on request): hstraj's options in penalty mode, the old table's second column.
 
-SQP is deterministic from the paper's start {2.0, ...}; it runs ten times anyway for the
+The IHS schedule runs on the improvisation count (NI = ``--max-iter``); ``--max-evals`` is a
+separate cap; in penalty mode each line-search trial point costs one evaluation. It records,
+per set-up and method over ``--runs`` seeds: how often the stop rule was reached, the mean,
+spread (standard deviation) and range of the wall time and of the evaluations to reach it,
+and the ratios of the mean times (e.g. NHS / SQP) beside the paper's. Optionally (``--budget``)
+the final total time after a fixed evaluation budget.
+
+SQP is deterministic from the paper's start {2.0, ...}; it runs every seed anyway for the
 spread of its wall time. Seeds 1..runs feed the harmony searches.
 
 Usage::
 
-    python benchmarks/table_v.py                   # full run, writes benchmarks/results/
+    python benchmarks/table_v.py --no-budget-runs     # 20 seeds, writes benchmarks/results/
     python benchmarks/table_v.py --runs 1 --max-evals 300 --budget 300 --out /tmp/tv
 
 Writes ``table_v.json`` (every run) and ``table_v.md`` (the tables) into ``--out``.
@@ -39,7 +47,8 @@ import _common as C
 import numpy as np
 
 import hstraj.planner as planner
-from hstraj.timing.problem import LIMIT_MODES, TimingProblem
+from hstraj.presets import PAPER
+from hstraj.timing.problem import TimingProblem
 
 #: The paper's Table V (Sec. 5): mean run times [s] to reach T < 6.3 s, ten runs each.
 PAPER_MEAN_TIME = {"sqp": 112.8, "hs": 87.4, "nhs": 73.1}
@@ -48,17 +57,35 @@ PAPER_MACHINE = "Intel Pentium dual-core 2.50 GHz (2013)"
 SPLINE = "quintic"
 #: Ratios of mean run times reported beside the paper's (numerator, denominator).
 RATIO_PAIRS = (("nhs", "sqp"), ("hs", "sqp"), ("nhs", "hs"), ("ihs", "sqp"), ("ihs", "hs"))
+#: The set-ups: what each runs (preset, limit mode) and its label in the tables.
+SETUPS: dict[str, dict[str, Any]] = {
+    "paper": {"preset": PAPER.name, "mode": PAPER.limit_mode,
+              "label": "paper preset (penalty, constant PAR/bw, feasibility line search)"},
+    "hstraj": {"preset": None, "mode": planner.DEFAULT_LIMIT_MODE,
+               "label": f"hstraj defaults ({planner.DEFAULT_LIMIT_MODE})"},
+    "penalty": {"preset": None, "mode": "penalty", "label": "hstraj options, penalty mode"},
+}
+
+
+def setup_methods(setup: str, methods: Sequence[str] | None) -> list[str]:
+    """The methods a set-up runs: the paper's three under the preset, else every method."""
+    every = list(PAPER.methods)[::-1] if setup == "paper" else C.methods_to_run()
+    return [m for m in every if methods is None or m in methods]
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--case", type=Path, default=None, help="case file (default: bundled QH165)")
     p.add_argument(
-        "--runs", type=C.positive_int, default=10, help="runs per method (seeds 1..runs)"
+        "--runs", type=C.positive_int, default=20, help="runs per method (seeds 1..runs)"
     )
     p.add_argument(
         "--max-evals", type=C.positive_int, default=50_000,
-        help="evaluation budget of a stop-rule run (the stop rule fails past it)",
+        help="evaluation cap of a stop-rule run (the stop rule fails past it)",
+    )
+    p.add_argument(
+        "--max-iter", type=C.positive_int, default=10_000,
+        help="improvisations NI of a harmony search (the IHS schedule's clock)",
     )
     p.add_argument(
         "--budget", type=C.positive_int, default=20_000,
@@ -68,10 +95,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--stop-below", type=float, default=None,
         help="stop rule [s] (default: the case's [reference] stop_below)",
     )
-    p.add_argument("--modes", nargs="+", choices=LIMIT_MODES, default=list(LIMIT_MODES))
+    p.add_argument("--setups", nargs="+", choices=list(SETUPS), default=["paper", "hstraj"])
     p.add_argument(
         "--methods", nargs="+", default=None,
-        help="methods to run (default: every method in hstraj.planner.METHODS)",
+        help="methods to run (default: every method of each set-up)",
     )
     p.add_argument("--no-budget-runs", action="store_true", help="skip the fixed-budget runs")
     p.add_argument("--jobs", type=C.positive_int, default=2, help="worker processes")
@@ -86,6 +113,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def _run(task: dict[str, Any]) -> dict[str, Any]:
     """One planner run (a worker task); returns its JSON-ready record."""
+    setup = SETUPS[task["setup"]]
+    last = {"nit": 0}
+
+    def count(state: Any) -> None:
+        last["nit"] = int(getattr(state, "nit", 0) or 0)
+
     cpu0 = time.process_time()
     wall0 = time.perf_counter()
     res = planner.plan_joints(
@@ -94,23 +127,30 @@ def _run(task: dict[str, Any]) -> dict[str, Any]:
         spline=SPLINE,
         method=task["method"],
         seed=task["seed"],
-        limit_mode=task["mode"],
+        limit_mode=setup["mode"],
         max_evals=task["max_evals"],
+        max_iter=task["max_iter"],
         stop_below=task["stop_below"],
         case_name=task["case_name"],
+        preset=setup["preset"],
+        callback=count,
     )
     cpu = time.process_time() - cpu0
     call = time.perf_counter() - wall0
     check = C.exact_check(task["q_via"], res.intervals, C.SPLINES[SPLINE], task["limits"])
     record = {
         "kind": task["kind"],
-        "mode": task["mode"],
+        "setup": task["setup"],
+        "mode": res.limit_mode,
+        "preset": res.preset,
         "method": task["method"],
         "seed": task["seed"],
         "max_evals": task["max_evals"],
+        "max_iter": task["max_iter"],
         "total_time": res.total_time,
         "intervals": [float(x) for x in res.intervals],
         "evaluations": res.evaluations,
+        "improvisations": last["nit"] if task["method"] in ("hs", "ihs", "nhs") else None,
         "wall_time": res.wall_time,
         "cpu_time": cpu,
         "call_time": call,
@@ -123,7 +163,7 @@ def _run(task: dict[str, Any]) -> dict[str, Any]:
         record["reached"] = bool(check["feasible"] and res.total_time < task["stop_below"])
     if not task["quiet"]:
         print(
-            f"[{task['index'] + 1}/{task['count']}] {task['kind']:<6} {task['mode']:<7} "
+            f"[{task['index'] + 1}/{task['count']}] {task['kind']:<6} {task['setup']:<7} "
             f"{task['method']:<4} seed {task['seed']:>2}: T = {res.total_time:.5f} s, "
             f"{res.evaluations} evals, {res.wall_time:.2f} s",
             file=sys.stderr,
@@ -132,20 +172,34 @@ def _run(task: dict[str, Any]) -> dict[str, Any]:
     return record
 
 
+def _spread(values: list[float]) -> dict[str, float | None]:
+    if not values:
+        return {"mean": None, "std": None, "min": None, "max": None, "median": None}
+    arr = np.asarray(values, dtype=float)
+    return {"mean": float(arr.mean()), "std": float(arr.std(ddof=1)) if arr.size > 1 else 0.0,
+            "min": float(arr.min()), "max": float(arr.max()), "median": float(np.median(arr))}
+
+
 def _summarise_stop(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    hit = [r for r in runs if r["reached"]]
     walls = [r["wall_time"] for r in runs]
     return {
         "runs": len(runs),
-        "reached": sum(r["reached"] for r in runs),
+        "reached": len(hit),
+        # Over the runs that reached the stop rule: time and evaluations to reach it.
+        "wall": _spread([r["wall_time"] for r in hit]),
+        "evals": _spread([r["evaluations"] for r in hit]),
+        "improvisations": _spread(
+            [r["improvisations"] for r in hit if r.get("improvisations") is not None]
+        ),
+        # Over every run, a miss counted with its full-budget time: a lower bound if any missed.
         "mean_wall": C.mean(walls),
-        "min_wall": min(walls),
-        "max_wall": max(walls),
-        "std_wall": float(np.std(walls)),
         "mean_cpu": C.mean(r["cpu_time"] for r in runs),
         "mean_evals": C.mean(r["evaluations"] for r in runs),
         "mean_final_time": C.mean(r["total_time"] for r in runs),
         "wall_times": walls,
         "evaluations": [r["evaluations"] for r in runs],
+        "reached_flags": [bool(r["reached"]) for r in runs],
     }
 
 
@@ -174,16 +228,17 @@ def _ordering(summary: dict[str, dict[str, Any]], key: str) -> dict[str, Any]:
     return {"holds": bool(holds), "order": order, "censored": censored}
 
 
-def _verdict_line(mode: str, ordering: dict[str, Any], summary: dict[str, Any]) -> str:
+def _verdict_line(setup: str, ordering: dict[str, Any], summary: dict[str, Any]) -> str:
+    label = SETUPS[setup]["label"]
     if ordering["holds"] is None:
-        return f"- {mode}: not judged ({ordering['note']})."
+        return f"- {label}: not judged ({ordering['note']})."
     means = ", ".join(
         f"{m.upper()} {C.fmt(summary[m]['mean_wall'], 3)} s" for m in ordering["order"]
     )
     word = "holds" if ordering["holds"] else "does NOT hold"
-    text = f"- **{mode}**: the paper's ordering NHS < HS < SQP {word}; observed " + " < ".join(
+    text = f"- **{label}**: the paper's ordering NHS < HS < SQP {word}; observed " + " < ".join(
         m.upper() for m in ordering["order"]
-    ) + f" ({means})."
+    ) + f" ({means}, mean over every run)."
     if ordering["censored"]:
         text += (
             " Runs that missed the stop rule count with their full-budget time, so the means of "
@@ -193,81 +248,86 @@ def _verdict_line(mode: str, ordering: dict[str, Any], summary: dict[str, Any]) 
     return text
 
 
+def _pm(spread: dict[str, Any], digits: int) -> str:
+    """``mean ± sd [min - max]`` of a spread, or a dash."""
+    if spread["mean"] is None:
+        return "-"
+    return (f"{C.fmt(spread['mean'], digits)} ± {C.fmt(spread['std'], digits)} "
+            f"[{C.fmt(spread['min'], digits)} - {C.fmt(spread['max'], digits)}]")
+
+
+def _stop_table(data: dict[str, Any]) -> list[str]:
+    cfg = data["config"]
+    default = cfg["default_method"]
+    rows = []
+    for setup in cfg["setups"]:
+        summ = data["stop_rule"][setup]
+        sqp = summ.get("sqp", {}).get("mean_wall")
+        for m, s in summ.items():
+            censored = s["reached"] < s["runs"]
+            paper = PAPER_MEAN_TIME.get(m)
+            name = f"{m.upper()} (default)" if m == default and setup == "hstraj" else m.upper()
+            rows.append([
+                setup, name, f"{s['reached']}/{s['runs']}", _pm(s["wall"], 3),
+                _pm(s["evals"], 0),
+                C.fmt(s["improvisations"]["median"], 0),
+                ("≥ " if censored else "") + C.fmt(s["mean_wall"], 3),
+                ("≥ " if censored else "") + C.fmt_sig(C.ratio(s["mean_wall"], sqp)),
+                C.fmt(paper, 1), C.fmt(C.ratio(paper, PAPER_MEAN_TIME["sqp"]), 3),
+            ])
+    return [C.markdown_table(
+        ["set-up", "method", "reached", "wall to the rule [s]: mean ± sd [min - max]",
+         "evaluations to the rule: mean ± sd [min - max]", "median improvisations",
+         "mean wall, every run [s]", "/ SQP", "paper mean [s]", "paper / SQP"],
+        rows, "llrrrrrrrr",
+    ), ""]
+
+
 def build_markdown(data: dict[str, Any]) -> str:
     cfg = data["config"]
     stop = cfg["stop_below"]
-    default = cfg["default_method"]
-    modes = cfg["modes"]
-
-    def label(m: str) -> str:
-        return f"{m.upper()} (default)" if m == default else m.upper()
-
+    setups = cfg["setups"]
     lines = [
         "# Table V reproduction: time to reach the paper's stop rule",
         "",
         f"Case `{cfg['case']}`, {SPLINE} spline; each run stops once T < {stop} s (the paper's "
         f"{PAPER_STOP_BELOW} s, moved to this case; best known optimum {cfg['optimum']} s); "
-        f"seeds 1..{cfg['runs']}; stop-rule budget {cfg['max_evals']} evaluations; SQP from "
-        f"the paper's start {{{planner.PAPER_SQP_START}, ...}}. Machine: "
-        f"{data['machine']['cpu_model']}, {data['machine']['cpu_count']} CPUs (shared), "
-        f"{cfg['jobs']} worker processes; "
-        f"paper: {PAPER_MACHINE}. Wall time is the optimizer's own (`PlanResult.wall_time`); "
-        "CPU time is the whole planner call's process time. Headline: the ratios.",
+        f"seeds 1..{cfg['runs']}; caps: {cfg['max_evals']} evaluations and, for a harmony "
+        f"search, NI = {cfg['max_iter']} improvisations (the clock of the IHS schedule); SQP "
+        f"from the paper's start {{{cfg['sqp_start']}, ...}}. Set-ups: "
+        + "; ".join(f"`{s}` = {SETUPS[s]['label']}" for s in setups)
+        + f". Machine: {data['machine']['cpu_model']}, {data['machine']['cpu_count']} CPUs "
+        f"(shared), {cfg['jobs']} worker processes; paper: {PAPER_MACHINE}. Wall time is the "
+        "optimizer's own (`PlanResult.wall_time`). Time and evaluations to the rule are over "
+        "the runs that reached it; the mean over every run counts a miss with its full-budget "
+        "time (a lower bound, marked ≥). Headline: the ratios and the evaluation counts.",
         "",
+        f"## Time to T < {stop} s",
+        "",
+        *_stop_table(data),
     ]
-    for mode in modes:
-        summ = data["stop_rule"][mode]
-        sqp = summ.get("sqp", {}).get("mean_wall")
-        lines += [f"## Time to T < {stop} s, limit mode \"{mode}\"", ""]
-        rows = []
-        for m, s in summ.items():
-            paper = PAPER_MEAN_TIME.get(m)
-            rows.append([
-                label(m),
-                f"{s['reached']}/{s['runs']}",
-                C.fmt(s["mean_wall"], 3),
-                f"{C.fmt(s['min_wall'], 3)} - {C.fmt(s['max_wall'], 3)}",
-                C.fmt(s["mean_cpu"], 3),
-                C.fmt(s["mean_evals"], 0),
-                C.fmt_sig(C.ratio(s["mean_wall"], sqp)),
-                C.fmt(paper, 1),
-                C.fmt(C.ratio(paper, PAPER_MEAN_TIME["sqp"]), 3),
-            ])
-        lines.append(C.markdown_table(
-            ["method", "reached", "mean wall [s]", "min - max [s]", "mean CPU [s]",
-             "mean evals", "/ SQP", "paper mean [s]", "paper / SQP"],
-            rows,
-        ))
-        lines.append("")
-    # Table V proper: every run.
     runs = cfg["runs"]
-    lines += ["## Every run (wall time [s]; * = stop rule not met within the budget)", ""]
+    lines += ["## Every run (wall time [s]; * = stop rule not met within the caps)", ""]
     rows = []
-    for mode in modes:
-        for m in data["stop_rule"][mode]:
-            recs = [r for r in data["runs"] if r["kind"] == "stop" and r["mode"] == mode
+    for setup in setups:
+        for m in data["stop_rule"][setup]:
+            recs = [r for r in data["runs"] if r["kind"] == "stop" and r["setup"] == setup
                     and r["method"] == m]
             cells = [C.fmt(r["wall_time"], 3) + ("" if r["reached"] else "*") for r in recs]
-            rows.append([mode, label(m), *cells])
+            rows.append([setup, m.upper(), *cells])
     lines.append(C.markdown_table(
-        ["mode", "method", *[f"run {i + 1}" for i in range(runs)]], rows, "ll" + "r" * runs
+        ["set-up", "method", *[f"run {i + 1}" for i in range(runs)]], rows, "ll" + "r" * runs
     ))
-    lines.append("")
-    # Ratios.
-    lines += ["## Ratios of mean wall time (here vs. paper)", ""]
+    lines += ["", "## Ratios of mean wall time over every run (here vs. paper)", ""]
     rows = []
     for a, b in data["ratio_pairs"]:
-        here = [C.fmt_sig(data["ratios"][mode].get(f"{a}/{b}")) for mode in modes]
-        here_cpu = [C.fmt_sig(data["ratios_cpu"][mode].get(f"{a}/{b}")) for mode in modes]
+        here = [C.fmt_sig(data["ratios"][s].get(f"{a}/{b}")) for s in setups]
         paper = C.ratio(PAPER_MEAN_TIME.get(a), PAPER_MEAN_TIME.get(b))
-        rows.append([f"{a.upper()} / {b.upper()}", *here, *here_cpu, C.fmt(paper, 3)])
-    lines.append(C.markdown_table(
-        ["ratio", *[f"{m} (wall)" for m in modes], *[f"{m} (CPU)" for m in modes], "paper"],
-        rows,
-    ))
+        rows.append([f"{a.upper()} / {b.upper()}", *here, C.fmt(paper, 3)])
+    lines.append(C.markdown_table(["ratio", *setups, "the paper's Table V"], rows))
     lines += ["", "**Ordering** (mean wall time):", ""]
-    for mode in modes:
-        lines.append(_verdict_line(mode, data["ordering"][mode], data["stop_rule"][mode]))
+    for setup in setups:
+        lines.append(_verdict_line(setup, data["ordering"][setup], data["stop_rule"][setup]))
     lines.append("")
     if data.get("budget"):
         lines += [
@@ -276,10 +336,10 @@ def build_markdown(data: dict[str, Any]) -> str:
             "",
         ]
         rows = []
-        for mode in modes:
-            for m, s in data["budget"][mode].items():
+        for setup in setups:
+            for m, s in data["budget"][setup].items():
                 rows.append([
-                    mode, label(m), C.fmt(s["median_time"], 5), C.fmt(s["best_time"], 5),
+                    setup, m.upper(), C.fmt(s["median_time"], 5), C.fmt(s["best_time"], 5),
                     C.fmt(s["worst_time"], 5),
                     C.fmt(100.0 * (s["median_time"] / cfg["optimum"] - 1.0), 3)
                     if cfg["optimum"] else "-",
@@ -287,7 +347,7 @@ def build_markdown(data: dict[str, Any]) -> str:
                     C.fmt(s["mean_wall"], 2),
                 ])
         lines.append(C.markdown_table(
-            ["mode", "method", "median T [s]", "best T [s]", "worst T [s]",
+            ["set-up", "method", "median T [s]", "best T [s]", "worst T [s]",
              "median gap [%]", "feasible", "median evals", "mean wall [s]"],
             rows, "ll" + "r" * 7,
         ))
@@ -322,28 +382,27 @@ def ratio_pairs(methods: Sequence[str], default: str) -> list[tuple[str, str]]:
 def analyse(data: dict[str, Any]) -> dict[str, Any]:
     """Fill the summaries, ratios and ordering verdicts of ``data`` from ``data["runs"]``."""
     cfg, runs = data["config"], data["runs"]
-    methods, modes = cfg["methods"], cfg["modes"]
+    setups = cfg["setups"]
 
-    def pick(kind: str, mode: str, m: str) -> list[dict[str, Any]]:
+    def pick(kind: str, setup: str, m: str) -> list[dict[str, Any]]:
         return sorted(
-            (r for r in runs if r["kind"] == kind and r["mode"] == mode and r["method"] == m),
+            (r for r in runs if r["kind"] == kind and r["setup"] == setup and r["method"] == m),
             key=lambda r: r["seed"],
         )
 
-    pairs = ratio_pairs(methods, cfg["default_method"])
-    stop_rule = {mode: {m: _summarise_stop(pick("stop", mode, m)) for m in methods}
-                 for mode in modes}
+    methods = cfg["methods"]
+    stop_rule = {s: {m: _summarise_stop(pick("stop", s, m)) for m in methods[s]}
+                 for s in setups}
     budget = {} if cfg["budget"] is None else {
-        mode: {m: _summarise_budget(pick("budget", mode, m)) for m in methods} for mode in modes
+        s: {m: _summarise_budget(pick("budget", s, m)) for m in methods[s]} for s in setups
     }
+    every = sorted({m for s in setups for m in methods[s]}, key=C.methods_to_run().index)
+    pairs = ratio_pairs(every, cfg["default_method"])
     ratios: dict[str, Any] = {}
-    ratios_cpu: dict[str, Any] = {}
-    for mode in modes:
-        s = stop_rule[mode]
-        ratios[mode] = {f"{a}/{b}": C.ratio(s[a]["mean_wall"], s[b]["mean_wall"])
-                        for a, b in pairs}
-        ratios_cpu[mode] = {f"{a}/{b}": C.ratio(s[a]["mean_cpu"], s[b]["mean_cpu"])
-                            for a, b in pairs}
+    for s in setups:
+        st = stop_rule[s]
+        ratios[s] = {f"{a}/{b}": C.ratio(st[a]["mean_wall"], st[b]["mean_wall"])
+                     for a, b in pairs if a in st and b in st}
     data.update({
         "ratio_pairs": [list(p) for p in pairs],
         "paper": {
@@ -355,9 +414,7 @@ def analyse(data: dict[str, Any]) -> dict[str, Any]:
         },
         "stop_rule": stop_rule,
         "ratios": ratios,
-        "ratios_cpu": ratios_cpu,
-        "ordering": {mode: _ordering(stop_rule[mode], "mean_wall") for mode in modes},
-        "ordering_cpu": {mode: _ordering(stop_rule[mode], "mean_cpu") for mode in modes},
+        "ordering": {s: _ordering(stop_rule[s], "mean_wall") for s in setups},
         "budget": budget,
         "cpu_work": float(sum(r["cpu_time"] for r in runs)),
     })
@@ -380,23 +437,24 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     stop = args.stop_below if args.stop_below is not None else float(
         cd.reference_value("stop_below")
     )
-    methods = args.methods or C.methods_to_run()
-    for m in methods:
+    for m in args.methods or ():
         if m not in planner.METHODS:
             raise SystemExit(f"unknown method {m!r}; hstraj.planner.METHODS = {planner.METHODS}")
+    methods = {s: setup_methods(s, args.methods) for s in args.setups}
     seeds = list(range(1, args.runs + 1))
     base = {
         "q_via": cd.q_via, "limits": cd.limits, "case_name": cd.case.name, "quiet": args.quiet,
+        "max_iter": args.max_iter,
     }
     tasks: list[dict[str, Any]] = []
     # Seed-major order spreads every method's runs over the whole session (fair under load).
     for seed in seeds:
-        for mode in args.modes:
-            for m in methods:
-                tasks.append({**base, "kind": "stop", "mode": mode, "method": m, "seed": seed,
-                              "max_evals": args.max_evals, "stop_below": stop})
+        for setup in args.setups:
+            for m in methods[setup]:
+                tasks.append({**base, "kind": "stop", "setup": setup, "method": m,
+                              "seed": seed, "max_evals": args.max_evals, "stop_below": stop})
                 if not args.no_budget_runs:
-                    tasks.append({**base, "kind": "budget", "mode": mode, "method": m,
+                    tasks.append({**base, "kind": "budget", "setup": setup, "method": m,
                                   "seed": seed, "max_evals": args.budget, "stop_below": None})
     for i, t in enumerate(tasks):
         t["index"], t["count"] = i, len(tasks)
@@ -419,8 +477,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "stop_below": stop,
             "optimum": cd.reference.get(f"{SPLINE}_total_time"),
             "max_evals": args.max_evals,
+            "max_iter": args.max_iter,
             "budget": None if args.no_budget_runs else args.budget,
-            "modes": list(args.modes),
+            "setups": list(args.setups),
+            "setup_definitions": {s: SETUPS[s] for s in args.setups},
             "methods": methods,
             "default_method": planner.DEFAULT_METHOD,
             "default_limit_mode": planner.DEFAULT_LIMIT_MODE,

@@ -111,17 +111,24 @@ def test_markdown_table(bench) -> None:
 def test_table_v_smoke(bench, tmp_path: Path) -> None:
     tv = bench["table_v"]
     data = tv.main(
-        ["--runs", "1", "--max-evals", "1000", "--budget", "300", "--jobs", "1",
-         "--out", str(tmp_path), "--quiet"]
+        ["--runs", "1", "--max-evals", "1000", "--max-iter", "400", "--budget", "300",
+         "--jobs", "1", "--out", str(tmp_path), "--quiet"]
     )
     saved = json.loads((tmp_path / "table_v.json").read_text())
     md = (tmp_path / "table_v.md").read_text()
     methods = set(planner.METHODS) | {planner.DEFAULT_METHOD}
-    for mode in ("scaled", "penalty"):
-        assert set(saved["stop_rule"][mode]) == methods
-        assert set(saved["budget"][mode]) == methods
-        assert saved["ordering"][mode]["holds"] in (True, False)
-    assert len(saved["runs"]) == 2 * 2 * len(methods)
+    # The literal preset runs the paper's three methods, hstraj's defaults every method.
+    assert set(saved["stop_rule"]["paper"]) == set(saved["budget"]["paper"]) == {
+        "sqp", "hs", "nhs"}
+    assert set(saved["stop_rule"]["hstraj"]) == set(saved["budget"]["hstraj"]) == methods
+    for setup in ("paper", "hstraj"):
+        assert saved["ordering"][setup]["holds"] in (True, False)
+    assert len(saved["runs"]) == 2 * (3 + len(methods))
+    for r in saved["runs"]:
+        assert r["mode"] == ("penalty" if r["setup"] == "paper" else "scaled")
+        assert r["preset"] == ("paper" if r["setup"] == "paper" else None)
+        if r["method"] in ("hs", "ihs", "nhs"):
+            assert r["improvisations"] <= 400
     # The SLSQP run from {2.0, ...} converges to the case's best known optimum (found by a
     # many-start search), well below the stop rule, within 1000 evaluations.
     sqp = [r for r in data["runs"] if r["method"] == "sqp" and r["kind"] == "stop"]
