@@ -112,3 +112,21 @@ def test_cli_refuses_tsqp_with_the_paper_preset(tmp_path: Path) -> None:
     assert "covers the methods nhs, hs, sqp" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o" / "result.json").exists()
+
+
+def test_public_solve_takes_the_preset() -> None:
+    import hstraj
+
+    problem = hstraj.TimingProblem(Q, LIM, 5, limit_mode="penalty")
+    got = hstraj.solve(problem, preset="paper", seed=4, max_evals=600)
+    ref = plan_joints(Q, LIM, preset="paper", seed=4, max_evals=600)
+    assert (got.method, got.preset) == ("nhs", "paper")
+    np.testing.assert_array_equal(got.intervals, ref.intervals)
+    assert "preset" not in got.message
+    # A problem in the other limit mode runs as built, and the result says so.
+    scaled = hstraj.solve(hstraj.TimingProblem(Q, LIM, 5), preset="paper", seed=4,
+                          max_evals=600)
+    assert scaled.limit_mode == "scaled"
+    assert "preset 'paper' reads the intervals themselves" in scaled.message
+    with pytest.raises(PlanningError, match="covers the methods"):
+        hstraj.solve(problem, "tsqp", preset="paper")
