@@ -321,8 +321,10 @@ Four ways to choose the intervals $\\Delta t_i$ of the QH165 quintic case:
 - `hs`: harmony search (Geem et al. 2001), the paper's Steps 1-6 (Eq. 11-12);
 - `ihs`: improved HS (Mahdavi et al. 2007): the pitch-adjusting rate rises and the
   bandwidth falls during the run;
-- `nhs`: the paper's new HS (Eq. 13-17): IHS plus, at every improvisation, a line search
-  from the worst harmony along $D = X_{{best}} - X_{{worst}}$;
+- `nhs`: the paper's new HS (Eq. 13-17): at every improvisation, a line search from the
+  worst harmony along $D = X_{{best}} - X_{{worst}}$, added to IHS (hstraj's reading; the
+  paper also says "to the original HS", which `preset="paper"` runs, with the constant
+  PAR = 0.35 and bw = 0.1 s of its Section 5);
 - `sqp`: sequential quadratic programming (SLSQP) from the paper's start
   $\\{{2.0, \\dots, 2.0\\}}$ s.
 
@@ -395,26 +397,42 @@ for (method, seed), r in full.items():
 The paper ran each method ten times, stopping as soon as $T$ fell below a target (6.3 s on
 its robot), and reported the running times: SQP 112.8 s, HS 87.4 s, new HS 73.1 s on
 average (on 2013 hardware; IHS was not in the table). Here the same rule with this case's
-target `stop_below`; a run that does not reach it within the budget is marked "-".
+target `stop_below`, in two set-ups side by side: the paper read literally
+(`preset="paper"`: the intervals themselves with a penalty, constant PAR and bw, a line
+search that accepts feasible points; SQP, HS and NHS) and hstraj's defaults (time-scaled
+candidates, IHS schedule over the improvisations; every method). For each: how many runs
+reached the target within the budget, and the mean and spread (standard deviation) of the
+wall time and of the evaluations it took. `benchmarks/table_v.py` does the same with 20
+seeds (results in `benchmarks/results/table_v.md`).
 """),
     code('''
 PAPER_MEAN = {"sqp": 112.8, "hs": 87.4, "nhs": 73.1}  # Table V averages [s]
-table_v = {(m, s): run(m, s, stop_below=STOP_BELOW) for m in methods for s in seeds_of(m)}
-print(f"time to T < {STOP_BELOW} s: wall time [s] / evaluations, per seed")
-for method in methods:
-    runs = [table_v[method, s] for s in seeds_of(method)]
-    hit = [r for r in runs if r.total_time < STOP_BELOW]
-    cells = [f"{r.wall_time:6.2f} / {r.evaluations:<6}" if r in hit else f"{'-':>15}"
-             for r in runs]
-    mean = f"{np.mean([r.wall_time for r in hit]):6.2f} s" if hit else "     -  "
-    paper = f"(paper: {PAPER_MEAN[method]} s)" if method in PAPER_MEAN else ""
-    print(f"{method:>4}: " + "  ".join(cells).ljust(52) + f"mean {mean} {paper}".rstrip())
+SETUPS = {"paper": {"preset": "paper"}, "hstraj": {"limit_mode": DEFAULT_LIMIT_MODE}}
+SETUP_METHODS = {"paper": ["sqp", "hs", "nhs"], "hstraj": methods}
+table_v = {
+    (name, m, s): run(m, s, stop_below=STOP_BELOW, **kwargs)
+    for name, kwargs in SETUPS.items() for m in SETUP_METHODS[name] for s in seeds_of(m)
+}
+print(f"time to T < {STOP_BELOW} s: runs that reached it; wall [s] / evaluations to it, "
+      "mean ± sd")
+for name in SETUPS:
+    for method in SETUP_METHODS[name]:
+        runs = [table_v[name, method, s] for s in seeds_of(method)]
+        hit = [r for r in runs if r.feasible and r.total_time < STOP_BELOW]
+        cells = "-"
+        if hit:
+            w = np.array([r.wall_time for r in hit])
+            e = np.array([r.evaluations for r in hit])
+            cells = f"{w.mean():6.2f} ± {w.std():5.2f} / {e.mean():6.0f} ± {e.std():5.0f}"
+        paper = f"(paper: {PAPER_MEAN[method]} s)" if method in PAPER_MEAN else ""
+        print(f"{name:>6} {method:>4}: {len(hit)}/{len(runs)} reached  {cells:<32} {paper}")
 ''', "table-v"),
     md("""
 ## Time scaling: `limit_mode="scaled"` or `"penalty"`
 
-The paper's harmony search ranks a candidate that breaks a limit below every feasible one
-(`"penalty"`): much of the budget goes to candidates that are thrown away. With
+Searching the intervals themselves (`"penalty"`, as the paper does) needs a rule for a
+candidate that breaks a limit; the paper gives none, and hstraj's reading ranks it below
+every feasible one: much of the budget goes to candidates that are thrown away. With
 rest-to-rest boundaries, stretching time by a factor $s$ divides velocities by $s$,
 accelerations by $s^2$ and jerks by $s^3$, so every candidate can instead be stretched by
 the smallest $s^* = \\max_j \\max(v_j/VC_j, \\sqrt{a_j/AC_j}, \\sqrt[3]{j_j/JC_j})$ that

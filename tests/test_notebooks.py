@@ -214,13 +214,16 @@ def test_cubic_is_faster_and_quintic_jerk_is_continuous(
 def test_optimizer_comparison_reports_every_method(executed: Callable[[str], Executed]) -> None:
     ran = executed("03_optimizers.ipynb")
     table = ran.stdout("table-v")
-    rows = {line.split(":")[0].strip(): line for line in table.splitlines()[1:]}
-    for method in ("hs", "ihs", "nhs", "sqp"):
-        assert method in rows
+    rows = {" ".join(line.split(":")[0].split()): line for line in table.splitlines()[1:]}
+    # The literal preset (the paper's three methods) beside hstraj's defaults (every method)
+    for key in ("paper sqp", "paper hs", "paper nhs", *(f"hstraj {m}" for m in
+                ("hs", "ihs", "nhs", "sqp"))):
+        assert key in rows, key
     # SQP from {2.0, ...} reaches the target in a few hundred evaluations (deterministic)
-    wall, evals = _find(r"sqp:\s+([0-9.]+) / ([0-9]+)", rows["sqp"])
-    assert int(evals) <= TEST_BUDGET + 10 and float(wall) > 0
-    assert "(paper: 112.8 s)" in rows["sqp"]
+    for key in ("paper sqp", "hstraj sqp"):
+        wall, evals = _find(r"1/1 reached\s+([0-9.]+) ± +[0-9.]+ / +([0-9]+)", rows[key])
+        assert int(evals) <= TEST_BUDGET + 10 and float(wall) > 0
+        assert "(paper: 112.8 s)" in rows[key]
     best_known = load_case(bundled_case_path()).reference["quintic_total_time"]
     modes = re.findall(
         r"(\w+)\s+(scaled|penalty): ([0-9.]+) / ([0-9.]+) / ([0-9.]+)", ran.stdout("modes")
