@@ -17,15 +17,15 @@ The IHS schedule runs on the improvisation count (NI = ``--max-iter``); ``--max-
 separate cap; in penalty mode each line-search trial point costs one evaluation. It records,
 per set-up and method over ``--runs`` seeds: how often the stop rule was reached, the mean,
 spread (standard deviation) and range of the wall time and of the evaluations to reach it,
-and the ratios of the mean times (e.g. NHS / SQP) beside the paper's. Optionally (``--budget``)
-the final total time after a fixed evaluation budget.
+and the ratios of the mean times (e.g. NHS / SQP) beside the paper's. Optionally (``--budget
+N``) the final total time after a fixed budget of N evaluations.
 
 SQP is deterministic from the paper's start {2.0, ...}; it runs every seed anyway for the
 spread of its wall time. Seeds 1..runs feed the harmony searches.
 
 Usage::
 
-    python benchmarks/table_v.py --no-budget-runs     # 20 seeds, writes benchmarks/results/
+    python benchmarks/table_v.py                      # 20 seeds, writes benchmarks/results/
     python benchmarks/table_v.py --runs 1 --max-evals 300 --budget 300 --out /tmp/tv
 
 Writes ``table_v.json`` (every run) and ``table_v.md`` (the tables) into ``--out``.
@@ -80,7 +80,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--runs", type=C.positive_int, default=20, help="runs per method (seeds 1..runs)"
     )
     p.add_argument(
-        "--max-evals", type=C.positive_int, default=50_000,
+        "--max-evals", type=C.positive_int, default=30_000,
         help="evaluation cap of a stop-rule run (the stop rule fails past it)",
     )
     p.add_argument(
@@ -88,8 +88,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="improvisations NI of a harmony search (the IHS schedule's clock)",
     )
     p.add_argument(
-        "--budget", type=C.positive_int, default=20_000,
-        help="evaluation budget of the fixed-budget runs",
+        "--budget", type=C.positive_int, default=None,
+        help="also run every method for this fixed evaluation budget (default: no such runs)",
     )
     p.add_argument(
         "--stop-below", type=float, default=None,
@@ -453,7 +453,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             for m in methods[setup]:
                 tasks.append({**base, "kind": "stop", "setup": setup, "method": m,
                               "seed": seed, "max_evals": args.max_evals, "stop_below": stop})
-                if not args.no_budget_runs:
+                if args.budget is not None and not args.no_budget_runs:
                     tasks.append({**base, "kind": "budget", "setup": setup, "method": m,
                                   "seed": seed, "max_evals": args.budget, "stop_below": None})
     for i, t in enumerate(tasks):
