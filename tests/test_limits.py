@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hstraj.errors import CaseError
+from hstraj.errors import LimitError
 from hstraj.spline.hermite import boundary_is_rest
 from hstraj.timing.limits import Boundary
 
@@ -31,7 +31,7 @@ def test_is_rest_for_asks_only_the_honoured_quantities(boundary, velocity_only, 
 
 
 def test_is_rest_for_refuses_unknown_quantities() -> None:
-    with pytest.raises(CaseError, match="jerk"):
+    with pytest.raises(LimitError, match="jerk"):
         Boundary(Z, Z).is_rest_for({"velocity", "jerk"})
 
 

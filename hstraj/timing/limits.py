@@ -149,7 +149,9 @@ class Boundary:
         names = set(honoured)
         unknown = names - {"velocity", "acceleration"}
         if unknown:
-            raise CaseError(f"unknown boundary quantities {sorted(unknown)}", key="boundary")
+            raise LimitError(
+                f"unknown boundary quantities {sorted(unknown)}; use \"velocity\", \"acceleration\""
+            )
         return not any(
             np.any(getattr(self, f"{end}_{name}")) for name in names for end in ("start", "end")
         )
