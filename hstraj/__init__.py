@@ -48,7 +48,9 @@ from hstraj.timing.constraints import (
 from hstraj.timing.limits import Boundary, Limits
 
 if TYPE_CHECKING:
+    from hstraj.kinematics.dynamics import InverseDynamics
     from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
+    from hstraj.kinematics.payload import Payload
     from hstraj.kinematics.robot import Robot, load_robot
     from hstraj.methods import solve
     from hstraj.planner import plan, plan_joints
@@ -69,11 +71,13 @@ __all__ = [
     "FrameNotFound",
     "HstrajError",
     "IKError",
+    "InverseDynamics",
     "JerkLimit",
     "JointNotFound",
     "LimitError",
     "Limits",
     "OutputError",
+    "Payload",
     "PlanResult",
     "PlanningError",
     "PositionRange",
@@ -102,6 +106,8 @@ __all__ = [
 
 _LAZY = {
     "export_html": "hstraj.viz.animation",
+    "InverseDynamics": "hstraj.kinematics.dynamics",
+    "Payload": "hstraj.kinematics.payload",
     "solve_ik": "hstraj.kinematics.ik",
     "pose_from_xyz_rpy": "hstraj.kinematics.ik",
     "plan_joints": "hstraj.planner",

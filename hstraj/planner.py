@@ -24,7 +24,13 @@ from hstraj.result import PlanResult
 from hstraj.spline.hermite import boundary_is_rest
 from hstraj.timing.constraints import Constraint
 from hstraj.timing.limits import Boundary, Limits
-from hstraj.timing.problem import LIMIT_MODES, TimingProblem
+from hstraj.timing.problem import LIMIT_MODES, TimingProblem, eq14_lower_bounds
+from hstraj.timing.torque import (
+    InverseDynamicsFn,
+    TorqueLimit,
+    refuse_gravity_at_via_points,
+    refuse_gravity_on_segments,
+)
 
 if TYPE_CHECKING:
     from hstraj.kinematics.robot import Robot
@@ -125,6 +131,13 @@ def plan(
     q_via, ik_note = _case_via_points_and_note(case, robot)
     limits = case_limits(case, robot)
     _check_within_range(q_via, limits, robot.joint_names, case)
+    inverse_dynamics = None
+    if limits.torque is not None:
+        from hstraj.kinematics.dynamics import InverseDynamics
+
+        inverse_dynamics = InverseDynamics(robot, case.payload)
+        if inverse_dynamics.inertia_note:
+            ik_note = "; ".join(x for x in (ik_note, inverse_dynamics.inertia_note) if x)
     result = plan_joints(
         q_via,
         limits,
@@ -145,6 +158,7 @@ def plan(
         callback=callback,
         polish=polish,
         preset=preset,
+        inverse_dynamics=inverse_dynamics,
     )
     if ik_note:
         result = replace(result, message=f"{result.message}; {ik_note}" if result.message
@@ -228,7 +242,33 @@ def case_limits(case: Case, robot: Robot) -> Limits:
             )
     lower = case.robot.position_lower if case.robot.position_lower is not None else robot.lower
     upper = case.robot.position_upper if case.robot.position_upper is not None else robot.upper
-    return Limits(velocity, case.acceleration, case.jerk, lower, upper)
+    return Limits(velocity, case.acceleration, case.jerk, lower, upper, _case_torque(case, robot))
+
+
+def _case_torque(case: Case, robot: Robot) -> FloatArray | None:
+    """``[limits] torque`` of a case: as given, or the URDF's effort limits for "urdf"."""
+    if case.torque is None:
+        return None
+    n = robot.n_joints
+    if isinstance(case.torque, str):
+        effort = np.asarray(robot.model.effortLimit, dtype=float)[robot.velocity_indices]
+        bad = [robot.joint_names[j] for j in np.flatnonzero(~(effort > 0))]
+        if bad:
+            raise CaseError(
+                f'"urdf" but the URDF gives no effort limit for {", ".join(bad)}; give the '
+                "limits as a list [N m or N]",
+                file=case.path,
+                key="limits.torque",
+            )
+        return effort
+    if case.torque.shape[0] != n:
+        raise CaseError(
+            f"has {case.torque.shape[0]} entries but the robot plans {n} joints "
+            f"({', '.join(robot.joint_names)})",
+            file=case.path,
+            key="limits.torque",
+        )
+    return case.torque
 
 
 def _check_within_range(
@@ -273,6 +313,7 @@ def plan_joints(
     callback: Callable[[Any], None] | None = None,
     polish: bool = False,
     preset: str | None = None,
+    inverse_dynamics: InverseDynamicsFn | None = None,
 ) -> PlanResult:
     """Plan the minimum-time timing of joint via points (no robot model needed).
 
@@ -299,9 +340,17 @@ def plan_joints(
         joint_names: names of the joints (default joint_1 ... joint_n).
         case_name: label of the result.
         robot: the robot, kept in the result for animation.
+        inverse_dynamics: ``inv_dyn(q, qd, qdd) -> tau`` on arrays (N, n_joints) (e.g.
+            `hstraj.InverseDynamics`), needed when ``limits.torque`` is set: the plan then
+            keeps the torques within it (`hstraj.timing.torque.TorqueLimit`).
 
     Returns:
         The plan.
+
+    Raises:
+        PlanningError: bad options; gravity alone above a torque limit at a via point, or
+            on a segment for every timing tried (no timing can fix that).
+        LimitError: torque limits without inverse dynamics.
     """
     cfg = resolve(preset, method=method, spline=spline, limit_mode=limit_mode,
                   default_method=DEFAULT_METHOD, default_spline="quintic",
@@ -322,12 +371,28 @@ def plan_joints(
         boundary = None  # at rest in everything the spline form honours
     if boundary is not None and limit_mode == "scaled":
         limit_mode = "penalty"  # time scaling needs rest-to-rest boundaries
-    problem = TimingProblem(
-        q, limits, SPLINES[spline], boundary, limit_mode=limit_mode, upper=upper,
-        joint_names=joint_names,
-    )
+    constraints: Limits | Sequence[Constraint] = limits
+    if isinstance(limits, Limits) and limits.torque is not None:
+        constraints = limits.constraints(inverse_dynamics)
+    torque = next((c for c in constraints if isinstance(c, TorqueLimit)), None) if not (
+        isinstance(constraints, Limits)) else None
+    if torque is not None:
+        refuse_gravity_at_via_points(q, torque, joint_names)
+    try:
+        problem = TimingProblem(
+            q, constraints, SPLINES[spline], boundary, limit_mode=limit_mode, upper=upper,
+            joint_names=joint_names,
+        )
+    except PlanningError:
+        if torque is not None:  # no feasible timing found: is gravity why?
+            shape = None
+            if isinstance(limits, Limits):  # the start shape the problem tried first
+                shape = np.maximum(eq14_lower_bounds(q, limits.velocity), 1e-3)
+            refuse_gravity_on_segments(q, SPLINES[spline], boundary, torque, joint_names, shape)
+        raise
     result = solve(
         problem, method, options=options, seed=seed, max_evals=max_evals, max_iter=max_iter,
         stop_below=stop_below, x0=x0, callback=callback, polish=polish, preset=preset,
     )
-    return replace(result, case_name=case_name, robot=robot)
+    kept = limits if isinstance(limits, Limits) else result.limits
+    return replace(result, case_name=case_name, robot=robot, limits=kept)

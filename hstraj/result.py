@@ -137,6 +137,7 @@ class PlanResult:
             "jerk": floats(lim.jerk),
             "position_lower": floats(lim.position_lower),
             "position_upper": floats(lim.position_upper),
+            "torque": floats(lim.torque),
         }
 
     def summary(self) -> str:

@@ -616,11 +616,142 @@ except IKError as error:
 ]
 
 
+# ------------------------------------------------------------------------------------------
+# 05 torque limits
+# ------------------------------------------------------------------------------------------
+
+TORQUE: list[Cell] = [
+    md(f"""
+# Torque limits and a payload (the paper's future work)
+
+The paper plans against velocity, acceleration and jerk limits and names dynamics as the
+next step. hstraj adds joint torques: from Pinocchio's inverse dynamics (RNEA) on the
+robot's full model, gravity included, with a payload fixed to the tool frame. This notebook
+plans the shipped case `ur5_torque.toml`: a UR5 from example-robot-data carrying 5 kg,
+with its shoulder and wrist torque limits derated so that gravity alone fits but the
+kinematic-only optimum does not.
+
+1. the kinematic-only plan (the torque limits dropped) and how far it overshoots them;
+2. the torque-limited plan;
+3. TOPP-RA with its `JointTorqueConstraint` on the same path: time, jerk and torque side by side.
+
+{BUDGET_NOTE}
+"""),
+    code(setup(imports=("from hstraj.viz.plotting import plot_profiles",))),
+    code("""
+import dataclasses
+
+case_path = hstraj.bundled_case_path("ur5_torque")
+case = hstraj.load_case(case_path)
+robot = hstraj.load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
+                          tip_frame=case.robot.tip_frame)
+dynamics = hstraj.InverseDynamics(robot, case.payload)  # the payload sits on tool0
+print("payload:", case.payload)
+print("torque limits [N m]:", case.torque, " URDF effort limits:", dynamics.effort_limit)
+"""),
+    md("""
+## 1. Kinematic limits only
+
+The same case without its `torque` limits. Its torques, recomputed here from the exported
+samples, break the derated limits by tens of percent.
+"""),
+    code("""
+kinematic = hstraj.plan(dataclasses.replace(case, torque=None), robot=robot, max_evals=BUDGET)
+print(kinematic.summary())
+
+
+def torque_ratio(result: hstraj.PlanResult, rate: float = 1000.0) -> np.ndarray:
+    \"\"\"Worst |torque| / limit per joint over samples of the trajectory at `rate` Hz.\"\"\"
+    s = result.trajectory.sample(rate)
+    tau = dynamics(s.position, s.velocity, s.acceleration)
+    return np.abs(tau).max(axis=0) / case.torque
+
+
+print(f"kinematic-only: T = {kinematic.total_time:.4f} s, "
+      f"worst torque ratio {torque_ratio(kinematic).max():.3f}")
+print("per joint:", torque_ratio(kinematic))
+""", "kinematic"),
+    md("""
+## 2. Torque-limited plan
+
+With `torque` in `[limits]` the planner adds the torque constraint: each segment is
+sampled, every sampled maximum refined until it stops growing, and the smallest feasible
+time scale of every sample has a closed form, since stretching time by $s$ turns the
+torque into $g + (\\tau_0 - g)/s^2$. The summary lists the torque peak ratios; the profile
+plot gets a torque row.
+"""),
+    code("""
+limited = hstraj.plan(case, robot=robot, max_evals=BUDGET)
+print(limited.summary())
+print(f"torque-limited: T = {limited.total_time:.4f} s, "
+      f"worst torque ratio (1 kHz samples) {torque_ratio(limited).max():.6f}")
+""", "limited"),
+    code("""
+plot_profiles(limited)
+"""),
+    md("""
+## 3. TOPP-RA on the same path
+
+TOPP-RA (`toppra`) finds the time-optimal parametrisation of a *fixed* path under velocity,
+acceleration and torque constraints (`JointTorqueConstraint`, which takes the same kind of
+inverse-dynamics callable), but has no jerk limit and does not move the via-point timing.
+Given the path of the torque-limited plan, it is faster, with a jerk that jumps at every
+grid point, and it meets the torque limits only at its grid points.
+"""),
+    code("""
+import toppra as ta
+import toppra.algorithm as algo
+import toppra.constraint as constraint
+
+lim = limited.limits
+ts = np.linspace(0.0, limited.total_time, 2001)
+pts = limited.trajectory(ts)
+# Chord length as the path parameter: the plan's own time stops at the rest-to-rest ends.
+s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
+path = ta.SplineInterpolator(s, pts)
+cons = [
+    constraint.JointVelocityConstraint(np.column_stack([-lim.velocity, lim.velocity])),
+    constraint.JointAccelerationConstraint(np.column_stack([-lim.acceleration, lim.acceleration])),
+    constraint.JointTorqueConstraint(dynamics, np.column_stack([-lim.torque, lim.torque]),
+                                     np.zeros(6)),
+]
+topp = algo.TOPPRA(cons, path, gridpoints=np.linspace(0.0, s[-1], 401),
+                   parametrizer="ParametrizeConstAccel").compute_trajectory(0.0, 0.0)
+tt = np.linspace(0.0, topp.duration, 20001)
+q, qd, qdd = topp(tt), topp(tt, 1), topp(tt, 2)
+topp_torque = (np.abs(dynamics(q, qd, qdd)).max(axis=0) / lim.torque).max()
+topp_jerk = (np.abs(np.diff(qdd, axis=0) / np.diff(tt)[:, None]).max(axis=0) / lim.jerk).max()
+
+
+def jerk_ratio(result: hstraj.PlanResult) -> float:
+    return float(result.peak_ratio["jerk"].max())
+
+
+print(f"{'':>16} {'T [s]':>8} {'jerk/limit':>11} {'torque/limit':>13}")
+for name, T, jerk, torque in (
+    ("kinematic-only", kinematic.total_time, jerk_ratio(kinematic), torque_ratio(kinematic).max()),
+    ("torque-limited", limited.total_time, jerk_ratio(limited), torque_ratio(limited).max()),
+    ("TOPP-RA", topp.duration, topp_jerk, topp_torque),
+):
+    print(f"{name:>16} {T:8.4f} {jerk:11.3f} {torque:13.4f}")
+""", "toppra"),
+    md("""
+What "within the torque limits" means here: torque is not a polynomial in time, so each
+segment is sampled (16 points) and every sampled maximum is refined by safeguarded
+parabolic steps until it grows by less than 1e-12 (relative); a maximum narrower than the
+sample spacing that no sample sees would be missed. The test suite recomputes the torques
+of the exported samples with an independent RNEA (`benchmarks/torque_reference.py`) and
+finds them within the limits to 1e-6.
+"""),
+]
+
+
 NOTEBOOKS: dict[str, list[Cell]] = {
     "01_quickstart.ipynb": QUICKSTART,
     "02_cubic_vs_quintic.ipynb": CUBIC_VS_QUINTIC,
     "03_optimizers.ipynb": OPTIMIZERS,
     "04_any_robot.ipynb": ANY_ROBOT,
+    "05_torque.ipynb": TORQUE,
 }
 
 

@@ -192,3 +192,40 @@ def test_full_configurations_match_the_single_version(rng: np.random.Generator) 
     q = rng.normal(size=(4, 2))
     batch = robot.full_configurations(q)
     np.testing.assert_array_equal(batch, np.stack([robot.full_configuration(r) for r in q]))
+
+
+MIMIC_LIFT = """<?xml version="1.0"?>
+<robot name="telescope">
+  <link name="base"/>
+  <link name="stage1">
+    <inertial><mass value="{m1}"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/>
+    </inertial>
+  </link>
+  <link name="stage2">
+    <inertial><mass value="{m2}"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/>
+    </inertial>
+  </link>
+  <joint name="a" type="prismatic">
+    <parent link="base"/><child link="stage1"/><axis xyz="0 0 1"/>
+    <limit lower="0" upper="1" effort="500" velocity="1"/>
+  </joint>
+  <joint name="b" type="prismatic">
+    <parent link="stage1"/><child link="stage2"/><axis xyz="0 0 1"/>
+    <limit lower="0" upper="2" effort="500" velocity="2"/>
+    <mimic joint="a" multiplier="2.0" offset="0.0"/>
+  </joint>
+</robot>
+"""
+
+
+def test_a_mimic_joint_follows_and_loads_its_master(
+    tmp_path: Path, rng: np.random.Generator
+) -> None:
+    m1, m2 = 2.0, 3.0
+    robot = load_robot(_write(tmp_path, MIMIC_LIFT.format(m1=m1, m2=m2)))
+    assert robot.joint_names == ("a",)
+    dyn = InverseDynamics(robot)
+    q, qd, qdd = (rng.uniform(0.0, 0.3, (20, 1)) for _ in range(3))
+    # Stage 2 rises 3 q (q from a, 2 q from b): virtual work gives the force on a.
+    expected = m1 * (qdd + G) + 3.0 * m2 * (3.0 * qdd + G)
+    np.testing.assert_allclose(dyn(q, qd, qdd), expected, rtol=1e-12)

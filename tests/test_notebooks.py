@@ -34,6 +34,7 @@ NAMES = (
     "02_cubic_vs_quintic.ipynb",
     "03_optimizers.ipynb",
     "04_any_robot.ipynb",
+    "05_torque.ipynb",
 )
 KERNEL = "hstraj-test-python"
 TEST_BUDGET = 1500  # evaluations per optimizer run: keeps each notebook well under a minute
@@ -253,6 +254,28 @@ def test_any_robot_plans_ur5_and_panda_and_reports_unreachable_pose(
     # the pose is 1.2 m out; the UR5 reaches about 0.85 m: tens of centimetres are missing
     [missing] = map(float, _find(r"via point 1, position error ([0-9.]+) m", text))
     assert 0.1 < missing < 1.0
+
+
+@pytest.mark.slow
+def test_torque_notebook_kinematic_overshoot_limited_plan_and_toppra(
+    executed: Callable[[str], Executed],
+) -> None:
+    ran = executed("05_torque.ipynb")
+    [t_kin, worst_kin] = map(float, _find(
+        r"kinematic-only: T = ([0-9.]+) s, worst torque ratio ([0-9.]+)", ran.stdout("kinematic")))
+    [t_lim, worst_lim] = map(float, _find(
+        r"torque-limited: T = ([0-9.]+) s, worst torque ratio \(1 kHz samples\) ([0-9.]+)",
+        ran.stdout("limited")))
+    # Independent reference optimum of the case (benchmarks/torque_reference.py).
+    ref = json.loads((ROOT / "benchmarks" / "results" / "torque_reference.json").read_text())
+    assert worst_kin > 1.2 and t_kin < t_lim
+    assert worst_lim <= 1.0 + 1e-6
+    assert abs(t_lim - ref["total_time"]) <= 0.005 * ref["total_time"]
+    rows = {line[:16].strip(): [float(x) for x in line[16:].split()]
+            for line in ran.stdout("toppra").splitlines()[1:]}
+    assert rows["torque-limited"][0] == pytest.approx(t_lim, abs=1e-4)
+    t_topp, jerk_topp, _ = rows["TOPP-RA"]
+    assert t_topp < t_lim and jerk_topp > 10.0  # no jerk limit: the jerk is unbounded
 
 
 def test_committed_notebooks_are_stripped() -> None:

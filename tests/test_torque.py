@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from hstraj.errors import PlanningError
+from hstraj.errors import LimitError
 from hstraj.kinematics.dynamics import InverseDynamics
 from hstraj.kinematics.payload import Payload
 from hstraj.kinematics.robot import load_robot
@@ -136,5 +136,19 @@ def test_gravity_beyond_a_limit_gives_an_infinite_scale(ur5_dyn: InverseDynamics
     [([1.0, 0.0], 16, "> 0"), ([1.0, np.nan], 16, "> 0"), ([1.0], 2, "samples")],
 )
 def test_bad_arguments(limit: list, samples: int, match: str) -> None:
-    with pytest.raises(PlanningError, match=match):
+    with pytest.raises(LimitError, match=match):
         TorqueLimit(lambda q, qd, qdd: qdd, limit, samples=samples)
+
+
+def test_a_refused_candidate_gets_infinite_values(ur5_dyn: InverseDynamics) -> None:
+    # The timing problem hands NaN coefficients for a candidate the spline refuses.
+    q_via = np.radians([[0, -90, 0, -90, 0, 0], [40, -40, -60, -70, 30, 20], [90, -20, -90,
+                                                                               -60, 60, 40]])
+    dt = np.array([[1.0, 1.0], [1.0, 1.0]])
+    cp = PeakEvaluator(q_via, 5)._hermite.coefficients(dt, True)
+    cp[:, :, 1] = np.nan
+    tl = TorqueLimit(ur5_dyn, UR5_LIMIT)
+    scales = tl.segment_scales(SegmentPolynomials(cp, dt))
+    ratios = tl.segment_ratios(SegmentPolynomials(cp, dt))
+    assert np.all(np.isfinite(scales[0])) and np.all(np.isinf(scales[1]))
+    assert np.all(np.isfinite(ratios[0])) and np.all(np.isinf(ratios[1]))

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hstraj.errors import CaseError
+from hstraj.kinematics.payload import Payload
 from hstraj.kinematics.urdf import ERD_PREFIX
 from hstraj.timing.limits import Boundary
 
@@ -30,11 +31,16 @@ FloatArray = NDArray[np.float64]
 
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
 
-_TOP_KEYS = {"name", "angle_unit", "robot", "limits", "boundary", "ik", "via_points", "reference"}
+_TOP_KEYS = {
+    "name", "angle_unit", "robot", "limits", "boundary", "ik", "via_points", "reference", "payload"
+}
 _ROBOT_KEYS = {"urdf", "base_frame", "tip_frame", "joint_names", "dh", "joint_limits"}
 _DH_KEYS = {"a", "alpha", "d", "theta_offset"}
 _JOINT_LIMIT_KEYS = {"lower", "upper", "max_velocity"}
-_LIMIT_KEYS = {"velocity", "acceleration", "jerk"}
+_LIMIT_KEYS = {"velocity", "acceleration", "jerk", "torque"}
+_PAYLOAD_KEYS = {"mass", "com", "inertia"}
+#: ``[limits] torque = "urdf"``: the URDF's effort limits.
+TORQUE_FROM_URDF = "urdf"
 _BOUNDARY_KEYS = {"start_velocity", "end_velocity", "start_acceleration", "end_acceleration"}
 _IK_KEYS = {"seed"}
 
@@ -101,6 +107,9 @@ class Case:
         via_rpy: tool orientations as URDF roll-pitch-yaw (n_via, 3) [rad], or None.
         path: the file the case was read from, or None.
         reference: the raw ``[reference]`` table (checked answers; never used to plan).
+        torque: torque limits (n,) [N m] (revolute) or [N] (prismatic), ``"urdf"`` for the
+            URDF's effort limits, or None (no torque limit).
+        payload: the payload carried by the tip frame, or None.
     """
 
     name: str
@@ -115,6 +124,8 @@ class Case:
     via_rpy: FloatArray | None = None
     path: Path | None = None
     reference: dict[str, Any] = field(default_factory=dict)
+    torque: FloatArray | str | None = None
+    payload: Payload | None = None
 
     @property
     def n_via(self) -> int:
@@ -210,6 +221,8 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
         limits, "acceleration", "limits.acceleration", scale=ang, positive=True
     )
     jerk = p.required_joint_vector(limits, "jerk", "limits.jerk", scale=ang, positive=True)
+    torque = _torque_limits(limits, p)
+    payload = _payload(data, p)
 
     boundary = _boundary(data, p, ang)
 
@@ -238,6 +251,8 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
         via_rpy=via_rpy,
         path=file,
         reference=reference,
+        torque=torque,
+        payload=payload,
     )
 
 
@@ -325,6 +340,34 @@ def _boundary(data: dict[str, Any], p: _Parser, ang: float) -> Boundary | None:
                 pick("end_acceleration"),
             )
     return boundary
+
+
+def _torque_limits(limits: dict[str, Any], p: _Parser) -> FloatArray | str | None:
+    """``[limits] torque``: a per-joint list [N m or N] (no angle unit), or "urdf"."""
+    value = limits.get("torque")
+    if isinstance(value, str):
+        if value != TORQUE_FROM_URDF:
+            raise p.error(
+                f'must be a list of limits [N m or N] or "urdf", got {value!r}', "limits.torque"
+            )
+        return value
+    return p.joint_vector(limits, "torque", "limits.torque", positive=True)
+
+
+def _payload(data: dict[str, Any], p: _Parser) -> Payload | None:
+    """``[payload]``: mass [kg], com [m] in the tip frame, optional inertia [kg m^2]."""
+    if "payload" not in data:
+        return None
+    tbl = p.table(data, "payload")
+    p.check_keys(tbl, _PAYLOAD_KEYS, "payload")
+    if "mass" not in tbl:
+        raise p.error("missing; give the payload mass [kg]", "payload.mass")
+    com = p.vector(tbl, "com", "payload.com")
+    inertia = p.vector(tbl, "inertia", "payload.inertia")
+    try:
+        return Payload(tbl["mass"], com, inertia)  # type: ignore[arg-type]  # None: zeros
+    except CaseError as exc:
+        raise p.error(exc.problem, exc.key) from None
 
 
 def _via_points(

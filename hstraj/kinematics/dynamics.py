@@ -43,6 +43,10 @@ class InverseDynamics:
         robot: the robot (its full model is copied, not changed).
         payload: a payload fixed to the tip frame, or None.
 
+    Joints that are not planned stay at their neutral position, at rest; a mimic joint
+    follows its planned master (position, velocity, acceleration), and its torque is
+    folded into the master's (times the multiplier: the master's motor drives both).
+
     Attributes:
         model: the model used (a copy of the robot's, payload added).
         joint_names: the planned joints (n_joints,).
@@ -61,6 +65,8 @@ class InverseDynamics:
         self.payload = payload
         self._robot = robot
         self._v_idx = robot.velocity_indices
+        # Mimic joints move with their planned masters; their torques load the master.
+        self._mimic_iv, self._mimic_master, self._mimic_mult = robot.mimics.followers()
         if payload is not None and payload.mass > 0:
             frame = self.model.frames[self.model.getFrameId(robot.tip_frame)]
             inertia = pin.Inertia(
@@ -135,14 +141,22 @@ class InverseDynamics:
         a_full = np.zeros((n_samples, nv))
         v_full[:, self._v_idx] = qd
         a_full[:, self._v_idx] = qdd
+        if self._mimic_iv.size:
+            v_full[:, self._mimic_iv] = qd[:, self._mimic_master] * self._mimic_mult
+            a_full[:, self._mimic_iv] = qdd[:, self._mimic_master] * self._mimic_mult
         if self._pool is not None and n_samples > 1:
             # (nq, N) column-major views: one C++ call for the whole batch.
-            tau = np.zeros((nv, n_samples), order="F")
-            pin.rneaInParallel(1, self._pool, q_full.T, v_full.T, a_full.T, tau)
-            return np.ascontiguousarray(tau.T[:, self._v_idx])
-        out = np.empty((n_samples, self.n_joints))
-        for k in range(n_samples):
-            out[k] = pin.rnea(self.model, self._data, q_full[k], v_full[k], a_full[k])[self._v_idx]
+            tau_full = np.zeros((nv, n_samples), order="F")
+            pin.rneaInParallel(1, self._pool, q_full.T, v_full.T, a_full.T, tau_full)
+            full = tau_full.T
+        else:
+            full = np.empty((n_samples, nv))
+            for k in range(n_samples):
+                full[k] = pin.rnea(self.model, self._data, q_full[k], v_full[k], a_full[k])
+        out = np.ascontiguousarray(full[:, self._v_idx])
+        if self._mimic_iv.size:  # virtual work: tau_master += multiplier * tau_mimic
+            folded = full[:, self._mimic_iv] * self._mimic_mult  # (N, k)
+            np.add.at(out.T, self._mimic_master, folded.T)
         return out
 
 

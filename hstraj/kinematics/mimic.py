@@ -165,6 +165,29 @@ class Mimics:
             else:
                 full[r.iq] = value
 
+    def apply_batch(self, full: FloatArray, q: FloatArray) -> None:
+        """`apply` for a batch: full configurations (N, nq), planned positions (N, n)."""
+        for r in self._rows:
+            value = r.multiplier * (q[:, r.master] if r.master >= 0 else r.fixed) + r.offset
+            if r.pair:
+                full[:, r.iq], full[:, r.iq + 1] = np.cos(value), np.sin(value)
+            else:
+                full[:, r.iq] = value
+
+    def followers(self) -> tuple[NDArray[np.intp], NDArray[np.intp], FloatArray]:
+        """The mimics of planned joints: velocity indices, master indices, multipliers.
+
+        Each (k,): mimic ``iv`` moves at ``multiplier * qd[master]`` (and accelerates at
+        ``multiplier * qdd[master]``); a generalized force on it reaches the master times
+        the multiplier (virtual work). Mimics of unplanned joints stay still.
+        """
+        rows = [r for r in self._rows if r.master >= 0]
+        return (
+            np.array([r.iv for r in rows], dtype=np.intp),
+            np.array([r.master for r in rows], dtype=np.intp),
+            np.array([r.multiplier for r in rows], dtype=float),
+        )
+
     def fold_jacobian(self, full_jacobian: FloatArray, planned: FloatArray) -> None:
         """Chain rule: fold each mimic's Jacobian column into its planned master's.
 

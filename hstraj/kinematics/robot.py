@@ -206,7 +206,13 @@ class Robot:
         angles = qs[:, self._continuous]
         full[:, self._continuous_q] = np.cos(angles)
         full[:, self._continuous_q + 1] = np.sin(angles)
+        self._mimics.apply_batch(full, qs)
         return full
+
+    @property
+    def mimics(self) -> Any:
+        """The mimic joints and how they follow the planned ones (`hstraj.kinematics.mimic`)."""
+        return self._mimics
 
     @property
     def velocity_indices(self) -> NDArray[np.int_]:

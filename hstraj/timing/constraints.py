@@ -124,6 +124,17 @@ class SegmentBatch:
         pk = self._peaks if self._peaks is not None else self.trajectory_peaks()
         return pk["position_min"], pk["position_max"]
 
+    def coefficients(self) -> FloatArray:
+        """The normalized segment coefficients (p + 1, n, B, m), computed once [rad].
+
+        ``q_j(t_i + u dt_i) = sum_k c[k, j, b, i] u^k`` for u in [0, 1]; NaN for a candidate
+        the spline refuses. For constraints that evaluate the segments at their own points
+        (the torque constraint refines each maximum at its own u).
+        """
+        if self._coef is None:
+            self._coef = self._coef_fn()
+        return self._coef
+
     def evaluate(self, u: ArrayLike, order: int) -> FloatArray:
         """Derivative ``order`` of every joint at normalized times ``u`` of every segment.
 
@@ -139,9 +150,7 @@ class SegmentBatch:
         uu = np.atleast_1d(np.asarray(u, dtype=float))
         if uu.ndim != 1:
             raise LimitError(f"u must be a 1-D array of normalized times, got shape {uu.shape}")
-        if self._coef is None:
-            self._coef = self._coef_fn()
-        cp = self._coef  # (p + 1, n, B, m)
+        cp = self.coefficients()  # (p + 1, n, B, m)
         p = cp.shape[0] - 1
         coef = cp[order:] * _FALLING[order, order : p + 1, None, None, None]
         powers = uu[:, None] ** np.arange(p + 1 - order)  # (k, p + 1 - order)

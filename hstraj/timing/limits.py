@@ -20,6 +20,7 @@ from hstraj.timing.constraints import (
     PositionRange,
     VelocityLimit,
 )
+from hstraj.timing.torque import InverseDynamicsFn, TorqueLimit
 
 FloatArray = NDArray[np.float64]
 
@@ -53,6 +54,9 @@ class Limits:
         jerk: max |jerk| (n_joints,) [rad/s^3].
         position_lower: lower joint bound (n_joints,) [rad], or None for unbounded.
         position_upper: upper joint bound (n_joints,) [rad], or None for unbounded.
+        torque: max |torque| (n_joints,) [N m] (revolute) or [N] (prismatic), > 0 (``inf``:
+            unlimited), or None for no torque limit. Planning against it needs the robot's
+            inverse dynamics (`hstraj.plan` builds it from the case's robot and payload).
     """
 
     velocity: FloatArray
@@ -60,6 +64,7 @@ class Limits:
     jerk: FloatArray
     position_lower: FloatArray | None = None
     position_upper: FloatArray | None = None
+    torque: FloatArray | None = None
 
     def __post_init__(self) -> None:
         n = np.asarray(self.velocity).shape[0] if np.ndim(self.velocity) == 1 else None
@@ -75,6 +80,15 @@ class Limits:
                 arr = arr.copy()
                 arr.setflags(write=False)
                 object.__setattr__(self, name, arr)
+        if self.torque is not None:
+            tq = np.array(self.torque, dtype=float)
+            if tq.shape != (n,) or np.any(np.isnan(tq)) or not np.all(tq > 0):
+                raise LimitError(
+                    f"torque must have shape ({n},) with every entry > 0 [N m or N] (inf: "
+                    f"unlimited), got {self.torque!r}"
+                )
+            tq.setflags(write=False)
+            object.__setattr__(self, "torque", tq)
         lo, hi = self.position_lower, self.position_upper
         if lo is not None and hi is not None and np.any(lo > hi):
             bad = [int(i) for i in np.flatnonzero(lo > hi)]
@@ -85,12 +99,19 @@ class Limits:
         """Number of joints these limits apply to."""
         return int(self.velocity.shape[0])
 
-    def constraints(self) -> list[Constraint]:
+    def constraints(self, inverse_dynamics: InverseDynamicsFn | None = None) -> list[Constraint]:
         """The built-in constraints these limits stand for.
+
+        Args:
+            inverse_dynamics: ``inv_dyn(q, qd, qdd) -> tau`` on arrays (N, n_joints) (e.g.
+                `hstraj.InverseDynamics`); needed when ``torque`` is set.
 
         Returns:
             `VelocityLimit`, `AccelerationLimit`, `JerkLimit`, then `PositionRange` when a
-            position bound is given.
+            position bound is given, then `TorqueLimit` when ``torque`` is.
+
+        Raises:
+            LimitError: torque limits without inverse dynamics.
         """
         out: list[Constraint] = [
             VelocityLimit(self.velocity),
@@ -99,6 +120,13 @@ class Limits:
         ]
         if self.position_lower is not None or self.position_upper is not None:
             out.append(PositionRange(self.position_lower, self.position_upper))
+        if self.torque is not None:
+            if inverse_dynamics is None:
+                raise LimitError(
+                    "torque limits need the robot's inverse dynamics: pass inverse_dynamics="
+                    "hstraj.InverseDynamics(robot, payload) to plan_joints, or plan a case file"
+                )
+            out.append(TorqueLimit(inverse_dynamics, self.torque))
         return out
 
 

@@ -30,18 +30,27 @@ cannot become the segment's maximum unless the sampling misses more than that fr
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hstraj.errors import PlanningError
+from hstraj.errors import LimitError, PlanningError
+from hstraj.timing.constraints import Constraint, SegmentBatch
+
+if TYPE_CHECKING:
+    from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
 InverseDynamicsFn = Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
 
-__all__ = ["TorqueLimit", "torque_scale"]
+__all__ = [
+    "TorqueLimit",
+    "refuse_gravity_at_via_points",
+    "refuse_gravity_on_segments",
+    "torque_scale",
+]
 
 #: Default samples per segment (both ends included).
 DEFAULT_SAMPLES = 16
@@ -134,8 +143,13 @@ class SegmentPolynomials:
         return q, qd, qdd
 
 
-class TorqueLimit:
+class TorqueLimit(Constraint):
     """Joint torques within ``|tau_j| <= limit_j`` along the whole trajectory.
+
+    A constraint of the timing problem (`hstraj.timing.constraints`) that is not homogeneous
+    under time scaling (gravity does not scale): it gives `min_scale` in closed form per
+    sample (see the module docstring). Its ratios and scales are sampled and refined, so
+    its verdict means what the module docstring says.
 
     Args:
         inverse_dynamics: ``inv_dyn(q, qd, qdd) -> tau``, each (N, n_joints) [rad, rad/s,
@@ -158,11 +172,11 @@ class TorqueLimit:
     ) -> None:
         lim = np.array(limit, dtype=float)
         if lim.ndim != 1 or not np.all(lim > 0) or np.any(np.isnan(lim)):
-            raise PlanningError(f"torque limits must be a 1-D array of values > 0, got {limit!r}")
+            raise LimitError(f"torque limits must be a 1-D array of values > 0, got {limit!r}")
         if isinstance(samples, bool) or not isinstance(samples, int) or samples < 3:
-            raise PlanningError(f"samples must be an integer >= 3, got {samples!r}")
+            raise LimitError(f"samples must be an integer >= 3, got {samples!r}")
         if not (np.isfinite(rtol) and rtol > 0):
-            raise PlanningError(f"rtol must be > 0, got {rtol!r}")
+            raise LimitError(f"rtol must be > 0, got {rtol!r}")
         lim.setflags(write=False)
         self.inverse_dynamics = inverse_dynamics
         self.limit: FloatArray = lim
@@ -174,22 +188,72 @@ class TorqueLimit:
     def __repr__(self) -> str:
         return f"TorqueLimit(limit={self.limit.tolist()}, samples={self.samples})"
 
+    # -- the constraint protocol -------------------------------------------------------
+    def ratios(self, seg: SegmentBatch) -> FloatArray:
+        """Peak |tau| / limit per segment and joint (B, m, n), every sampled maximum refined."""
+        return self._cached(seg, "ratio")
+
+    def min_scale(self, seg: SegmentBatch) -> FloatArray:
+        """Smallest stretch of the whole timing that puts each segment within (B, m) [-]."""
+        return self._cached(seg, "scale").max(axis=2)
+
+    def check_joints(self, n_joints: int) -> None:
+        """Raise `LimitError` if the limits are not for ``n_joints`` joints."""
+        if self.n_joints != n_joints:
+            raise LimitError(
+                f"TorqueLimit is for {self.n_joints} joints, the path has {n_joints}"
+            )
+
+    def to_json(self) -> dict[str, Any]:
+        """Name, type, the limit per joint and how the check samples."""
+        return {
+            **super().to_json(),
+            "limit": [float(x) for x in self.limit],
+            "samples_per_segment": self.samples,
+            "refinement_rtol": self.rtol,
+        }
+
+    def _cached(self, seg: SegmentBatch, kind: str) -> FloatArray:
+        """Per-segment maxima of ``kind`` (B, m, n), the grid torques shared between kinds."""
+        key = f"torque:{id(self)}"
+        store = seg.cache.setdefault(key, {})
+        if kind not in store:
+            if "grid" not in store:
+                poly = SegmentPolynomials(seg.coefficients(), seg.dt)
+                store["grid"] = (poly, *self.torques(*poly.on_grid(self.grid)))
+            poly, tau, g = store["grid"]
+            prune = "segment" if kind == "scale" else ""
+            store[kind] = self._segment_max(poly, kind, prune=prune, grid=(tau, g))
+        return np.asarray(store[kind])
+
     # -- torques -------------------------------------------------------------------------
     def torques(
         self, q: FloatArray, qd: FloatArray, qdd: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        """Torques and gravity torques of samples (..., n): both (..., n), one batched call."""
+        """Torques and gravity torques of samples (..., n): both (..., n), one batched call.
+
+        Samples that are not finite (a candidate the spline refused) get NaN torques.
+        """
         shape = q.shape
         flat = [np.reshape(x, (-1, self.n_joints)) for x in (q, qd, qdd)]
+        ok = np.isfinite(flat[0]).all(axis=1) & np.isfinite(flat[1]).all(axis=1)
+        ok &= np.isfinite(flat[2]).all(axis=1)
+        if not ok.all():
+            flat = [x[ok] for x in flat]
         zeros = np.zeros_like(flat[0])
-        both = self.inverse_dynamics(
+        both = np.asarray(self.inverse_dynamics(
             np.concatenate([flat[0], flat[0]]),
             np.concatenate([flat[1], zeros]),
             np.concatenate([flat[2], zeros]),
-        )
-        both = np.asarray(both, dtype=float)
+        ), dtype=float)
         half = flat[0].shape[0]
-        return both[:half].reshape(shape), both[half:].reshape(shape)
+        tau, g = both[:half], both[half:]
+        if not ok.all():
+            tau_all = np.full((ok.size, self.n_joints), np.nan)
+            g_all = tau_all.copy()
+            tau_all[ok], g_all[ok] = tau, g
+            tau, g = tau_all, g_all
+        return tau.reshape(shape), g.reshape(shape)
 
     def gravity_excess(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Gravity torques at positions q (N, n) and |g| / limit (N, n)."""
@@ -220,9 +284,17 @@ class TorqueLimit:
         """
         return self._segment_max(poly, "scale", prune="candidate").max(axis=(1, 2))
 
-    def _segment_max(self, poly: SegmentPolynomials, kind: str, *, prune: str) -> FloatArray:
-        q, qd, qdd = poly.on_grid(self.grid)  # (B, m, K, n)
-        tau, g = self.torques(q, qd, qdd)
+    def _segment_max(
+        self,
+        poly: SegmentPolynomials,
+        kind: str,
+        *,
+        prune: str,
+        grid: tuple[FloatArray, FloatArray] | None = None,
+    ) -> FloatArray:
+        if grid is None:
+            grid = self.torques(*poly.on_grid(self.grid))  # each (B, m, K, n)
+        tau, g = grid
         f = self._field(kind, tau, g)
         best = f.max(axis=2)  # (B, m, n)
         if not np.all(np.isfinite(best)):
@@ -303,11 +375,14 @@ class TorqueLimit:
         """Refine bracketed maxima (a, c, e) by safeguarded parabolic steps; best values (P,)."""
         ua, uc, ue, fa, fc, fe = (np.array(x, dtype=float) for x in (ua, uc, ue, fa, fc, fe))
         active = np.ones(b.size, bool)
-        for _ in range(MAX_REFINE_STEPS):
+        for step in range(MAX_REFINE_STEPS):
             idx = np.flatnonzero(active)
             if idx.size == 0:
                 break
-            x, converged = _parabola_step(ua[idx], uc[idx], ue[idx], fa[idx], fc[idx], fe[idx])
+            # After the first step, a parabola that predicts less growth than rtol ends the
+            # search without another evaluation (the value has stopped growing).
+            x, converged = _parabola_step(ua[idx], uc[idx], ue[idx], fa[idx], fc[idx], fe[idx],
+                                          self.rtol if step else -1.0)
             active[idx[converged]] = False
             idx, x = idx[~converged], x[~converged]
             if idx.size == 0:
@@ -333,13 +408,15 @@ class TorqueLimit:
 
 
 def _parabola_step(
-    a: FloatArray, c: FloatArray, e: FloatArray, fa: FloatArray, fc: FloatArray, fe: FloatArray
+    a: FloatArray, c: FloatArray, e: FloatArray, fa: FloatArray, fc: FloatArray, fe: FloatArray,
+    rtol: float,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Next point of a bracketed maximum search (a < c < e, f(c) >= f(a), f(e)).
 
     The vertex of the parabola through the three points when it lies inside (a, e);
-    otherwise a golden-section step into the larger half. A vertex within ``_U_TOL`` of c
-    means the maximum is at c: those entries are flagged converged.
+    otherwise a golden-section step into the larger half. A vertex within ``_U_TOL`` of c,
+    or one whose predicted value exceeds f(c) by at most ``rtol`` (relative; a negative
+    rtol disables this), means the maximum is at c: those entries are flagged converged.
 
     Returns:
         The points (P,) and the converged flags (P,).
@@ -351,4 +428,68 @@ def _parabola_step(
     golden = np.where(e - c > c - a, c + _GOLDEN * (e - c), c - _GOLDEN * (c - a))
     inside = np.isfinite(x) & (x > a + _U_TOL) & (x < e - _U_TOL)
     converged = inside & (np.abs(x - c) < _U_TOL)
+    if rtol >= 0:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s1 = (fc - fa) / (c - a)
+            d2 = ((fe - fc) / (e - c) - s1) / (e - a)
+            gain = fa + s1 * (x - a) + d2 * (x - a) * (x - c) - fc  # parabola at x, minus f(c)
+        converged |= inside & (gain <= rtol * np.abs(fc))
     return np.where(inside, x, golden), converged
+
+
+def refuse_gravity_at_via_points(
+    q_via: FloatArray, torque: TorqueLimit, joint_names: Sequence[str] | None = None
+) -> None:
+    """Raise `PlanningError` where gravity alone exceeds a torque limit at a via point.
+
+    No timing can fix that (at a via point the arm may be at rest), so it is refused before
+    optimising, in one line: via point, joint, torque needed, limit.
+    """
+    g, excess = torque.gravity_excess(q_via)
+    if not np.any(excess > 1.0):
+        return
+    i, j = (int(x) for x in np.unravel_index(int(np.argmax(excess)), excess.shape))
+    raise PlanningError(
+        f"gravity alone needs {abs(g[i, j]):.4g} at joint '{_name(joint_names, j)}' at via "
+        f"point {i}, above its torque limit {torque.limit[j]:.4g} (N m or N); no timing can "
+        "fix that: raise the limit, lighten the payload or move the via point"
+    )
+
+
+def refuse_gravity_on_segments(
+    q_via: FloatArray,
+    degree: int,
+    boundary: Boundary | None,
+    torque: TorqueLimit,
+    joint_names: Sequence[str] | None = None,
+    shape: FloatArray | None = None,
+) -> None:
+    """Raise `PlanningError` if gravity alone exceeds a torque limit on a segment's path.
+
+    Called when the timing problem found no feasible timing at all: the path of the start
+    shape (``shape``, intervals (m,) [s]; default: proportional to the largest joint motion)
+    is sampled densely and the worst gravity torque over its limit named, in one line.
+    """
+    from hstraj.spline.evaluator import PeakEvaluator  # not at import: it imports timing.limits
+
+    if shape is None:
+        shape = np.maximum(np.abs(np.diff(q_via, axis=0)).max(axis=1), 1e-3)
+    dt = np.asarray(shape, dtype=float)[None, :]
+    poly = SegmentPolynomials(PeakEvaluator(q_via, degree, boundary).coefficients(dt), dt)
+    q = poly.on_grid(np.linspace(0.0, 1.0, 8 * torque.samples))[0][0]  # (m, k, n)
+    g, excess = torque.gravity_excess(q.reshape(-1, q.shape[-1]))
+    if not np.any(excess > 1.0):
+        return
+    k = int(np.argmax(excess.max(axis=1)))
+    j = int(np.argmax(excess[k]))
+    i = k // q.shape[1]
+    raise PlanningError(
+        f"gravity alone needs {abs(g[k, j]):.4g} at joint '{_name(joint_names, j)}' on "
+        f"segment {i} (via points {i} to {i + 1}), above its torque limit "
+        f"{torque.limit[j]:.4g} (N m or N), and no timing tried avoids it: raise the limit, "
+        "lighten the payload or add via points"
+    )
+
+
+def _name(joint_names: Sequence[str] | None, j: int) -> str:
+    return joint_names[j] if joint_names is not None else f"joint_{j + 1}"

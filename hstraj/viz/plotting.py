@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -106,6 +107,8 @@ def _limit_values(limits: Any, n_joints: int) -> dict[str, list[tuple[float, ...
     out: dict[str, list[tuple[float, ...]]] = {q[0]: [()] * n_joints for q in QUANTITIES}
     if limits is None:
         return out
+    if getattr(limits, "torque", None) is not None:  # a Limits: its torque row is drawn apart
+        limits = replace(limits, torque=None)
     items = limits.constraints() if hasattr(limits, "constraints") else limits
     try:
         items = list(items)
@@ -165,15 +168,18 @@ def _draw_limits(ax: Axes, quantity: str, values: tuple[float, ...], data: Float
         ax.set_ylim(-1.12 * top, 1.12 * top)
 
 
-def _grid(n_joints: int, joint_names: Sequence[str]) -> tuple[Figure, NDArray[Any]]:
+def _grid(
+    n_joints: int, joint_names: Sequence[str], extra: Sequence[tuple[str, str]] = ()
+) -> tuple[Figure, NDArray[Any]]:
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(1.0 + 2.7 * n_joints, 9.0), layout="constrained")
-    axes = fig.subplots(len(QUANTITIES), n_joints, sharex=True, squeeze=False)
+    rows = [(q[0], q[2]) for q in QUANTITIES] + list(extra)
+    fig = Figure(figsize=(1.0 + 2.7 * n_joints, 2.25 * len(rows)), layout="constrained")
+    axes = fig.subplots(len(rows), n_joints, sharex=True, squeeze=False)
     for j, name in enumerate(joint_names):
         axes[0, j].set_title(plain_text(name), fontsize=10)
         axes[-1, j].set_xlabel("time [s]")
-    for i, (quantity, _, unit) in enumerate(QUANTITIES):
+    for i, (quantity, unit) in enumerate(rows):
         axes[i, 0].set_ylabel(f"{quantity} [{unit}]")
     for ax in axes.flat:
         ax.grid(True, linewidth=0.3, alpha=0.5)
@@ -215,7 +221,8 @@ def plot_profiles(
 
     Returns:
         The figure: ``4 x n_joints`` axes, row-major (position, velocity, acceleration,
-        jerk), in degrees.
+        jerk), in degrees; a fifth row of joint torques [N m] (forces [N] for prismatic
+        joints) against their limits when the plan has a torque constraint.
 
     Raises:
         OutputError: bad input or a file cannot be written.
@@ -232,7 +239,10 @@ def plot_profiles(
     via_t = np.asarray(traj.via_times, dtype=float)
     via_q = np.degrees(np.asarray(traj.via_points, dtype=float))
 
-    fig, axes = _grid(n, names)
+    torque = _torque_constraint(result_or_traj)
+    fig, axes = _grid(n, names, [("torque", "N m, N")] if torque is not None else [])
+    if torque is not None:
+        _torque_row(axes[len(QUANTITIES)], t, torque, values, via_t)
     for i, (quantity, order, _) in enumerate(QUANTITIES):
         data = np.degrees(values[order])
         for j in range(n):
@@ -262,6 +272,29 @@ def plot_profiles(
     if path is not None:
         _save(fig, path)
     return fig
+
+
+def _torque_constraint(item: Any) -> Any:
+    """The plan's torque constraint (it holds the inverse dynamics), or None."""
+    from hstraj.timing.torque import TorqueLimit
+
+    found = [c for c in getattr(item, "constraints", ()) if isinstance(c, TorqueLimit)]
+    return found[0] if found else None
+
+
+def _torque_row(
+    axes: NDArray[Any], t: FloatArray, torque: Any, values: list[FloatArray], via_t: FloatArray
+) -> None:
+    """Joint torques [N m] (forces [N]) at the dense samples against +-limit."""
+    tau = np.asarray(torque.inverse_dynamics(values[0], values[1], values[2]), dtype=float)
+    for j, ax in enumerate(axes):
+        for tv in via_t:
+            ax.axvline(tv, **VIA_STYLE).set_gid("via")
+        ax.plot(t, tau[:, j], color=LINE_COLORS[0], linewidth=1.3, gid="profile")
+        limit = float(torque.limit[j])
+        bounds = (-limit, limit) if math.isfinite(limit) else ()
+        _draw_limits(ax, "torque", bounds, tau[:, j])
+        ax.set_xlim(0.0, float(t[-1]))
 
 
 def plot_comparison(
