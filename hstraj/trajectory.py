@@ -380,30 +380,36 @@ class Trajectory:
 
     # -- export ------------------------------------------------------------------------
 
-    def csv_text(self, rate_hz: float = 250.0) -> str:
+    def csv_text(self, rate_hz: float = 250.0, effort: ArrayLike | None = None) -> str:
         """The CSV export as a string (see :meth:`to_csv`)."""
-        return export.csv_text(self.sample(rate_hz), self._names)
+        return export.csv_text(self.sample(rate_hz), self._names, effort)
 
-    def to_csv(self, path: str | os.PathLike[str], rate_hz: float = 250.0) -> Path:
+    def to_csv(
+        self, path: str | os.PathLike[str], rate_hz: float = 250.0,
+        effort: ArrayLike | None = None,
+    ) -> Path:
         """Write the samples to a CSV file (atomically).
 
         Columns: ``time`` [s], then for each joint ``J``: ``J_pos`` [rad], ``J_vel``
         [rad/s], ``J_acc`` [rad/s^2], ``J_jerk`` [rad/s^3]. Names are quoted by the csv
         module where needed; numbers are shortest round-trip ``repr`` floats. One row per
-        grid time ``k / rate_hz`` (:func:`sample_times`).
+        grid time ``k / rate_hz`` (:func:`sample_times`). With ``effort``, each joint's
+        group ends with ``J_effort`` [N m or N].
 
         Args:
             path: the file to write.
             rate_hz: sampling rate [Hz].
+            effort: joint efforts at the samples (N, n_joints), on the grid of
+                ``self.sample(rate_hz)``; None: no effort columns.
 
         Returns:
             ``path`` as a Path.
 
         Raises:
-            TrajectoryError: bad ``rate_hz``.
+            TrajectoryError: bad ``rate_hz`` or ``effort``.
             OutputError: the file cannot be written.
         """
-        return atomic_write_text(path, self.csv_text(rate_hz))
+        return atomic_write_text(path, self.csv_text(rate_hz, effort))
     def json_document(
         self, rate_hz: float = 250.0, effort: ArrayLike | None = None
     ) -> dict[str, Any]:

@@ -235,3 +235,30 @@ def test_a_prismatic_lift_is_limited_in_newtons_by_the_closed_form(tmp_path: Pat
     assert np.abs(force).max() <= limit * (1 + 1e-6)
     assert np.abs(force).max() >= limit * 0.999  # the force limit binds
     assert res.peak_ratio["torque"][0] == pytest.approx(1.0, abs=1e-9)
+
+
+def test_exports_carry_the_efforts(default_plan, ref, ref_case, tmp_path: Path) -> None:  # noqa: ANN001
+    from hstraj.io.export import read_csv
+    from hstraj.io.outputs import prepare_out, write_outputs
+
+    out = tmp_path / "out"
+    prepare_out(out)
+    prepare_out(tmp_path / "kin")
+    write_outputs(default_plan, out, rate=100.0, html=False, plots=False)
+    data = read_csv(out / "trajectory.csv")
+    s = data.samples
+    # The J_effort columns are the torques of the samples, by the independent RNEA too.
+    other = ref.ReferenceDynamics(ref_case)(s.position, s.velocity, s.acceleration)
+    np.testing.assert_allclose(data.effort, other, rtol=0, atol=1e-9 * np.abs(other).max())
+    doc = json.loads((out / "trajectory.json").read_text())
+    efforts = np.array([p["effort"] for p in doc["points"]])
+    np.testing.assert_array_equal(efforts, data.effort)  # the JointTrajectory's effort field
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[1:6] == [f"shoulder_pan_joint_{x}" for x in ("pos", "vel", "acc", "jerk",
+                                                                "effort")]
+    # A plan without torque limits writes no effort.
+    kin = plan(dataclasses.replace(load_case(UR5_CASE), torque=None))
+    write_outputs(kin, tmp_path / "kin", rate=100.0, html=False, plots=False)
+    assert read_csv(tmp_path / "kin" / "trajectory.csv").effort is None
+    kin_doc = json.loads((tmp_path / "kin" / "trajectory.json").read_text())
+    assert kin_doc["points"][0]["effort"] == []

@@ -1,7 +1,8 @@
 """The trajectory's files: CSV rows and a ROS 2 JointTrajectory, written and read back.
 
 - CSV: one row per sample, column ``time`` [s] then, per joint ``J`` in order,
-  ``J_pos, J_vel, J_acc, J_jerk`` [rad, rad/s, rad/s^2, rad/s^3]; every number is written
+  ``J_pos, J_vel, J_acc, J_jerk`` [rad, rad/s, rad/s^2, rad/s^3] and, when the efforts
+  are known (a torque-limited plan), ``J_effort`` [N m or N]; every number is written
   with Python's shortest round-trip ``repr`` so it reads back bit for bit.
 - JSON: exactly a ROS 2 ``trajectory_msgs/msg/JointTrajectory`` (``header``,
   ``joint_names``, ``points``), nothing else.
@@ -41,17 +42,34 @@ __all__ = [
 
 #: Column suffixes of each joint in the CSV, in order: position, velocity, acceleration, jerk.
 CSV_SUFFIXES = ("_pos", "_vel", "_acc", "_jerk")
+#: The column suffix of a joint's effort, after its four others, when efforts are known.
+EFFORT_SUFFIX = "_effort"
 
 
-def csv_text(samples: Samples, joint_names: Sequence[str]) -> str:
-    """The CSV of ``samples``: a header, then one row per sample (see the module docstring)."""
+def csv_text(
+    samples: Samples, joint_names: Sequence[str], effort: ArrayLike | None = None
+) -> str:
+    """The CSV of ``samples``: a header, then one row per sample (see the module docstring).
+
+    Args:
+        samples: the samples.
+        joint_names: the joint names, in column order.
+        effort: joint efforts at the samples (N, n_joints) [N m or N] for ``J_effort``
+            columns, or None for none.
+
+    Raises:
+        TrajectoryError: ``effort`` has the wrong shape or is not finite.
+    """
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["time"] + [name + suffix for name in joint_names for suffix in CSV_SUFFIXES])
-    # (N, n_joints, 4) -> (N, 4 * n_joints): joint-major, then pos/vel/acc/jerk
-    block = np.stack(
-        [samples.position, samples.velocity, samples.acceleration, samples.jerk], axis=2
-    ).reshape(samples.n_samples, -1)
+    fields = [samples.position, samples.velocity, samples.acceleration, samples.jerk]
+    suffixes: tuple[str, ...] = CSV_SUFFIXES
+    if effort is not None:
+        fields.append(np.array(_check_effort(effort, samples), dtype=float))
+        suffixes = (*CSV_SUFFIXES, EFFORT_SUFFIX)
+    writer.writerow(["time"] + [name + suffix for name in joint_names for suffix in suffixes])
+    # (N, n_joints, k) -> (N, k * n_joints): joint-major, then pos/vel/acc/jerk(/effort)
+    block = np.stack(fields, axis=2).reshape(samples.n_samples, -1)
     table = np.column_stack([samples.time, block])
     for row in table.tolist():
         writer.writerow([repr(value) for value in row])
@@ -138,10 +156,13 @@ class TrajectoryData:
     Attributes:
         joint_names: joint names, in column order.
         samples: the sampled values.
+        effort: the joint efforts at the samples (N, n_joints) [N m or N], when the export
+            has them (CSV ``J_effort`` columns), else None.
     """
 
     joint_names: tuple[str, ...]
     samples: Samples
+    effort: Any = None
 
 
 def read_csv(path: str | os.PathLike[str]) -> TrajectoryData:
@@ -161,15 +182,21 @@ def read_csv(path: str | os.PathLike[str]) -> TrajectoryData:
             rows = list(csv.reader(handle))
     except OSError as exc:
         raise OutputError(f"cannot read '{path}': {exc.strerror or exc}") from exc
-    if not rows or not rows[0] or rows[0][0] != "time" or (len(rows[0]) - 1) % 4:
+    if not rows or not rows[0] or rows[0][0] != "time":
         raise OutputError(f"'{path}' is not an hstraj CSV: the header must be time, J_pos, ...")
     header = rows[0][1:]
+    width = 5 if len(header) >= 5 and header[4].endswith(EFFORT_SUFFIX) else 4
+    suffixes = (*CSV_SUFFIXES, EFFORT_SUFFIX)[:width]
+    if len(header) % width:
+        raise OutputError(f"'{path}' is not an hstraj CSV: the header must be time, J_pos, ...")
     names = []
-    for j in range(0, len(header), 4):
-        group = header[j : j + 4]
+    for j in range(0, len(header), width):
+        group = header[j : j + width]
         name = group[0][: -len(CSV_SUFFIXES[0])]
-        if [name + s for s in CSV_SUFFIXES] != group:
-            raise OutputError(f"'{path}': columns {group} are not J_pos, J_vel, J_acc, J_jerk")
+        if [name + s for s in suffixes] != group:
+            raise OutputError(
+                f"'{path}': columns {group} are not {', '.join('J' + s for s in suffixes)}"
+            )
         names.append(name)
     try:
         table = np.array([[float(x) for x in row] for row in rows[1:]], dtype=float)
@@ -177,11 +204,11 @@ def read_csv(path: str | os.PathLike[str]) -> TrajectoryData:
         raise OutputError(f"'{path}': a value is not a number: {exc}") from exc
     if table.ndim != 2 or table.shape[0] == 0 or table.shape[1] != len(rows[0]):
         raise OutputError(f"'{path}': every row must have {len(rows[0])} numbers")
-    block = table[:, 1:].reshape(table.shape[0], len(names), 4)
+    block = table[:, 1:].reshape(table.shape[0], len(names), width)
     from hstraj.trajectory import Samples  # here: hstraj.trajectory imports this module
 
     samples = Samples(table[:, 0], *(block[:, :, i] for i in range(4)))
-    return TrajectoryData(tuple(names), samples)
+    return TrajectoryData(tuple(names), samples, block[:, :, 4] if width == 5 else None)
 
 
 def read_json(path: str | os.PathLike[str]) -> TrajectoryData:

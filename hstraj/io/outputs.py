@@ -44,6 +44,21 @@ def prepare_out(out: Path) -> None:
     probe.unlink()
 
 
+def plan_efforts(result: Any, rate: float) -> Any:
+    """Joint torques (N, n_joints) of a torque-limited plan on its ``rate`` sample grid.
+
+    From the plan's torque constraint (its inverse dynamics); None for a plan without one.
+    """
+    from hstraj.timing.torque import TorqueLimit
+
+    torque = next((c for c in getattr(result, "constraints", ()) if isinstance(c, TorqueLimit)),
+                  None)
+    if torque is None:
+        return None
+    s = result.trajectory.sample(rate)
+    return torque.inverse_dynamics(s.position, s.velocity, s.acceleration)
+
+
 def write_outputs(
     result: Any,
     out: Path,
@@ -68,8 +83,9 @@ def write_outputs(
         html: write animation.html (when the result has a robot).
         plots: write profiles.png/.svg.
         effort: joint efforts at the samples (N, n_joints) [N m or N] for the ``effort`` of
-            trajectory.json and the bag, on the grid of ``result.trajectory.sample(rate)``;
-            None leaves them empty.
+            trajectory.json and the bag and the ``J_effort`` columns of trajectory.csv, on
+            the grid of ``result.trajectory.sample(rate)``; None: the plan's torques when it
+            was planned against torque limits (`plan_efforts`), else none.
         bag: also write a ROS 2 bag folder here (must not exist; see `hstraj.io.rosbag`).
 
     Returns:
@@ -99,7 +115,9 @@ def write_outputs(
         doc = result.to_dict()
         doc["trajectory"] = result.trajectory.to_dict(rate)  # with the grid of the exports
         atomic_write_text(stage / "result.json", json.dumps(doc, indent=2) + "\n")
-        result.trajectory.to_csv(stage / "trajectory.csv", rate)
+        if effort is None:
+            effort = plan_efforts(result, rate)
+        result.trajectory.to_csv(stage / "trajectory.csv", rate, effort=effort)
         result.trajectory.to_json(stage / "trajectory.json", rate, effort=effort)
         if plots:
             from hstraj.viz.plotting import plot_profiles
