@@ -152,3 +152,32 @@ def test_a_refused_candidate_gets_infinite_values(ur5_dyn: InverseDynamics) -> N
     ratios = tl.segment_ratios(SegmentPolynomials(cp, dt))
     assert np.all(np.isfinite(scales[0])) and np.all(np.isinf(scales[1]))
     assert np.all(np.isfinite(ratios[0])) and np.all(np.isinf(ratios[1]))
+
+
+def test_a_sharp_scale_peak_where_gravity_nearly_saturates_is_found() -> None:
+    # Found by the property test: wrist 3 carries an off-axis payload whose gravity torque
+    # comes within 1 % of the limit on segment 1, so s_min = sqrt(d / (L - |g|)) peaks far
+    # above its samples there (1.645 against 0.8 sampled); every sampled maximum is refined.
+    robot = load_robot("example-robot-data:ur5", tip_frame="tool0")
+    dyn = InverseDynamics(robot, Payload(4.1047857006186375, [0, -0.10835653, 0],
+                                         [0.00071744, 0, 0, 0.01817576, 0, 0.01825508]))
+    q_via = np.array([
+        [-0.28717281, -0.30143173, -0.6273409, -0.83333333, -0.53911516, -1.03639533],
+        [-0.48281366, 1.20217943, 1.71444299, 1.10868287, 1.08116346, 0.73748609],
+        [-1.66103688, -1.35435324, 0.43540885, -0.63169837, 2.22413089, 0.49220493],
+        [0.62511342, -1.14340594, 1.36062765, -1.90003832, -1.72867418, -0.31395826],
+        [1.39560353, 0.24882305, 0.0, -1.56596282, 1.24229645, 0.0]])
+    limit = [1.15, 112.8300992837006, 157.5144426170077, 13.303707619207533, 5.38733748810028,
+             4.396586919140735]
+    dt = np.array([[8.22535833, 6.98712011, 6.5745353, 3.82695134]])
+    tl = TorqueLimit(dyn, limit)
+    got = tl.segment_scales(_poly(q_via, dt))[0]
+    spline = interpolate_bspline(q_via, dt[0], 5)
+    vt = spline.via_times
+    for i in range(4):
+        t = np.linspace(vt[i], vt[i + 1], 20001)
+        q = spline(t, 0)
+        dense = torque_scale(dyn(q, spline(t, 1), spline(t, 2)), dyn.gravity(q), tl.limit).max()
+        assert got[i] >= dense * (1 - 1e-9)
+        assert got[i] == pytest.approx(dense, rel=1e-6)
+    assert got[1] > 1.6

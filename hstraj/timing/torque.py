@@ -21,11 +21,12 @@ What "within the limits" means. Torque is not a polynomial in time, so each segm
 sampled at ``samples`` equally spaced normalised times (both ends included); then every
 sampled local maximum (of s_min, or of |tau| / L for the reported ratios) is refined by
 safeguarded parabolic interpolation inside its bracket of neighbouring samples until the
-value grows by less than ``rtol`` (relative) from one step to the next. A maximum narrower
-than the sample spacing that no sample sees is not found: that is the exact extent of the
-check. For the optimizer's hot path (``min_scale``) only the maxima within
-``REFINE_FRACTION`` of their segment's largest sampled value are refined (the others
-cannot become the segment's maximum unless the sampling misses more than that fraction).
+value grows by less than ``rtol`` (relative) from one step to the next (or the parabola
+through the bracket predicts less); a maximum at a segment end is probed just inside and
+refined if the value rises there. A maximum narrower than the sample spacing that no sample
+sees rising is not found: that is the exact extent of the check. Every sampled maximum is
+refined, not only those near the largest sample: where gravity alone nearly reaches a limit,
+s_min has peaks far above its samples (it grows as 1 / sqrt(L - |g|)).
 """
 
 from __future__ import annotations
@@ -58,12 +59,11 @@ DEFAULT_SAMPLES = 16
 DEFAULT_RTOL = 1e-12
 #: Safeguard on refinement steps per maximum (parabolic steps converge in a handful).
 MAX_REFINE_STEPS = 40
-#: In ``min_scale``, sampled maxima below (1 - this) times their segment's largest sampled
-#: value are not refined.
-REFINE_FRACTION = 0.1
 _GOLDEN = 0.3819660112501051
 #: Where a segment-end sample is a maximum, the value is probed this far inside.
 _END_PROBE = 1e-6
+#: The parabola's predicted growth may end a search only in brackets narrower than this.
+_PREDICT_WIDTH = 1e-2
 #: Brackets narrower than this (in normalised time) are converged.
 _U_TOL = 1e-10
 
@@ -222,8 +222,7 @@ class TorqueLimit(Constraint):
                 poly = SegmentPolynomials(seg.coefficients(), seg.dt)
                 store["grid"] = (poly, *self.torques(*poly.on_grid(self.grid)))
             poly, tau, g = store["grid"]
-            prune = "segment" if kind == "scale" else ""
-            store[kind] = self._segment_max(poly, kind, prune=prune, grid=(tau, g))
+            store[kind] = self._segment_max(poly, kind, grid=(tau, g))
         return np.asarray(store[kind])
 
     # -- torques -------------------------------------------------------------------------
@@ -270,26 +269,17 @@ class TorqueLimit(Constraint):
     # -- per-segment values ------------------------------------------------------------
     def segment_ratios(self, poly: SegmentPolynomials) -> FloatArray:
         """Peak |tau| / limit per segment and joint (B, m, n), every sampled maximum refined."""
-        return self._segment_max(poly, "ratio", prune="")
+        return self._segment_max(poly, "ratio")
 
     def segment_scales(self, poly: SegmentPolynomials) -> FloatArray:
         """Smallest feasible time-scaling factor of each segment (B, m)."""
-        return self._segment_max(poly, "scale", prune="segment").max(axis=2)
-
-    def scale(self, poly: SegmentPolynomials) -> FloatArray:
-        """Smallest feasible time-scaling factor of each whole candidate (B,).
-
-        The same value as ``segment_scales(poly).max(axis=1)``, cheaper: only the maxima
-        near the candidate's largest sampled value are refined.
-        """
-        return self._segment_max(poly, "scale", prune="candidate").max(axis=(1, 2))
+        return self._segment_max(poly, "scale").max(axis=2)
 
     def _segment_max(
         self,
         poly: SegmentPolynomials,
         kind: str,
         *,
-        prune: str,
         grid: tuple[FloatArray, FloatArray] | None = None,
     ) -> FloatArray:
         if grid is None:
@@ -299,27 +289,25 @@ class TorqueLimit(Constraint):
         best = f.max(axis=2)  # (B, m, n)
         if not np.all(np.isfinite(best)):
             best = np.where(np.isnan(best), np.inf, best)
-        floor = None
-        if prune == "segment":
-            floor = (1.0 - REFINE_FRACTION) * best.max(axis=2, keepdims=True)
-        elif prune == "candidate":
-            floor = (1.0 - REFINE_FRACTION) * best.max(axis=(1, 2), keepdims=True)
-        brackets = [self._interior_brackets(f, floor), *self._end_brackets(poly, kind, f, floor)]
+        brackets = [self._interior_brackets(f), *self._end_brackets(poly, kind, f)]
         b, i, j = (np.concatenate([br[n] for br in brackets]) for n in range(3))
         if b.size:
-            ends = [np.concatenate([br[n] for br in brackets]) for n in range(3, 9)]
-            refined = self._refine(poly, kind, b, i, j, *ends)
+            ua, uc, ue, fa, fc, fe = (np.concatenate([br[n] for br in brackets])
+                                      for n in range(3, 9))
+            # Growth is measured against the segment's largest finite sample: a maximum far
+            # below it converges in absolute terms instead of to 1e-12 of itself.
+            with np.errstate(invalid="ignore"):
+                scale = np.where(np.isfinite(f), f, 0.0).max(axis=(2, 3))[b, i]
+            refined = self._refine(poly, kind, b, i, j, ua, uc, ue, fa, fc, fe, scale)
             np.maximum.at(best, (b, i, j), refined)
         return best
 
     def _interior_brackets(
-        self, f: FloatArray, floor: FloatArray | None
+        self, f: FloatArray
     ) -> tuple[Any, ...]:
         """Sampled interior maxima (f_k >= both neighbours) as brackets (b, i, j, a, c, e, f*)."""
         fi = f[:, :, 1:-1]
         is_max = (fi >= f[:, :, :-2]) & (fi >= f[:, :, 2:]) & np.isfinite(fi)
-        if floor is not None:
-            is_max &= fi >= floor[:, :, None, :]
         b, i, k, j = np.nonzero(is_max)
         k = k + 1
         u = self.grid
@@ -327,7 +315,7 @@ class TorqueLimit(Constraint):
                 f[b, i, k + 1, j])
 
     def _end_brackets(
-        self, poly: SegmentPolynomials, kind: str, f: FloatArray, floor: FloatArray | None
+        self, poly: SegmentPolynomials, kind: str, f: FloatArray
     ) -> list[tuple[Any, ...]]:
         """Maxima at a segment end sample: probed just inside; rising there, a bracket.
 
@@ -338,8 +326,6 @@ class TorqueLimit(Constraint):
         u, out = self.grid, []
         for end, nxt, probe in ((0, 1, _END_PROBE), (-1, -2, 1.0 - _END_PROBE)):
             is_max = (f[:, :, end] >= f[:, :, nxt]) & np.isfinite(f[:, :, end])
-            if floor is not None:
-                is_max &= f[:, :, end] >= floor
             b, i, j = np.nonzero(is_max)
             if b.size == 0:
                 continue
@@ -371,8 +357,12 @@ class TorqueLimit(Constraint):
         fa: FloatArray,
         fc: FloatArray,
         fe: FloatArray,
+        scale: FloatArray,
     ) -> FloatArray:
-        """Refine bracketed maxima (a, c, e) by safeguarded parabolic steps; best values (P,)."""
+        """Refine bracketed maxima (a, c, e) by safeguarded parabolic steps; best values (P,).
+
+        A search ends when its value grows by at most ``rtol * max(|f|, scale)``.
+        """
         ua, uc, ue, fa, fc, fe = (np.array(x, dtype=float) for x in (ua, uc, ue, fa, fc, fe))
         active = np.ones(b.size, bool)
         for step in range(MAX_REFINE_STEPS):
@@ -381,8 +371,9 @@ class TorqueLimit(Constraint):
                 break
             # After the first step, a parabola that predicts less growth than rtol ends the
             # search without another evaluation (the value has stopped growing).
+            tol = self.rtol * np.maximum(np.abs(fc[idx]), scale[idx]) if step else None
             x, converged = _parabola_step(ua[idx], uc[idx], ue[idx], fa[idx], fc[idx], fe[idx],
-                                          self.rtol if step else -1.0)
+                                          tol)
             active[idx[converged]] = False
             idx, x = idx[~converged], x[~converged]
             if idx.size == 0:
@@ -401,7 +392,7 @@ class TorqueLimit(Constraint):
             uc[idx] = np.where(up, x, c0)
             fc[idx] = np.where(up, fx, f0)
             # The value stopped growing (a step up by less than rtol), or nothing left to do.
-            done = up & (fx - f0 <= self.rtol * np.abs(fx))
+            done = up & (fx - f0 <= self.rtol * np.maximum(np.abs(fx), scale[idx]))
             done |= (ue[idx] - ua[idx] < _U_TOL) | ~np.isfinite(fc[idx])
             active[idx[done]] = False
         return fc
@@ -409,14 +400,15 @@ class TorqueLimit(Constraint):
 
 def _parabola_step(
     a: FloatArray, c: FloatArray, e: FloatArray, fa: FloatArray, fc: FloatArray, fe: FloatArray,
-    rtol: float,
+    tol: FloatArray | None,
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Next point of a bracketed maximum search (a < c < e, f(c) >= f(a), f(e)).
 
     The vertex of the parabola through the three points when it lies inside (a, e);
     otherwise a golden-section step into the larger half. A vertex within ``_U_TOL`` of c,
-    or one whose predicted value exceeds f(c) by at most ``rtol`` (relative; a negative
-    rtol disables this), means the maximum is at c: those entries are flagged converged.
+    or, in a bracket narrower than ``_PREDICT_WIDTH``, one whose predicted value exceeds
+    f(c) by at most ``tol`` (absolute, per entry; None disables this), means the maximum is
+    at c: those entries are flagged converged.
 
     Returns:
         The points (P,) and the converged flags (P,).
@@ -428,12 +420,13 @@ def _parabola_step(
     golden = np.where(e - c > c - a, c + _GOLDEN * (e - c), c - _GOLDEN * (c - a))
     inside = np.isfinite(x) & (x > a + _U_TOL) & (x < e - _U_TOL)
     converged = inside & (np.abs(x - c) < _U_TOL)
-    if rtol >= 0:
+    if tol is not None:
         with np.errstate(divide="ignore", invalid="ignore"):
             s1 = (fc - fa) / (c - a)
             d2 = ((fe - fc) / (e - c) - s1) / (e - a)
             gain = fa + s1 * (x - a) + d2 * (x - a) * (x - c) - fc  # parabola at x, minus f(c)
-        converged |= inside & (gain <= rtol * np.abs(fc))
+        # Only in a narrow bracket, where a smooth maximum is parabolic to high order.
+        converged |= inside & (gain <= tol) & (e - a <= _PREDICT_WIDTH)
     return np.where(inside, x, golden), converged
 
 
