@@ -46,10 +46,10 @@ RUNS = (
     ("tsqp", "scaled", 20_000),
     ("tsqp", "penalty", 20_000),
     ("sqp", "scaled", 20_000),
-    ("nhs", "scaled", 3_000),
-    ("ihs", "scaled", 3_000),
-    ("hs", "scaled", 3_000),
-    ("nhs", "penalty", 3_000),
+    ("nhs", "scaled", 2_000),
+    ("ihs", "scaled", 2_000),
+    ("hs", "scaled", 2_000),
+    ("nhs", "penalty", 2_000),
 )
 TOPPRA_GRIDPOINTS = 400
 TOPPRA_PATH_SAMPLES = 2000

@@ -262,3 +262,16 @@ def test_exports_carry_the_efforts(default_plan, ref, ref_case, tmp_path: Path) 
     assert read_csv(tmp_path / "kin" / "trajectory.csv").effort is None
     kin_doc = json.loads((tmp_path / "kin" / "trajectory.json").read_text())
     assert kin_doc["points"][0]["effort"] == []
+
+
+def test_bench_torque_runs_end_to_end(tmp_path: Path) -> None:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.syspath_prepend(str(BENCH))
+        bench = importlib.import_module("bench_torque")
+        mp.setattr(bench, "RUNS", (("tsqp", "scaled", 20_000), ("nhs", "scaled", 60)))
+        assert bench.main(["--repeats", "1", "--out", str(tmp_path), "--quiet"]) == 0
+    data = json.loads((tmp_path / "torque.json").read_text())
+    assert data["runs"][0]["torque_ratio"] <= 1.0 + CHECK_TOL
+    assert data["kinematic_only"]["torque_ratio"] > 1.2
+    assert data["toppra"]["Interpolation"]["ok"]
+    assert "| planner |" in (tmp_path / "torque.md").read_text()
