@@ -487,7 +487,8 @@ Nothing in hstraj is specific to the QH165: a case names a URDF (a file, or
 `example-robot-data:NAME`), the planned joints, the tool frame and the limits. This
 notebook plans a Cartesian path for a UR5 (case written as a TOML file) and for the
 7 arm joints of a Franka Panda (case given as a dict), then shows what happens when a
-pose is out of reach.
+pose is out of reach. The example robots are an extra: `pip install "hstraj[examples]"`
+(the test extra has them).
 
 {BUDGET_NOTE}
 """),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import pinocchio as pin
 import pytest
 
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
+from hstraj.io.case import tomllib
 from hstraj.kinematics.dh import dh_forward
 from hstraj.kinematics.robot import Robot, load_robot
 from hstraj.kinematics.urdf import resolve_resource, validate_urdf
@@ -141,6 +143,42 @@ def test_ur5_from_example_robot_data() -> None:
     np.testing.assert_allclose(robot.velocity_limit, [3.15, 3.15, 3.15, 3.2, 3.2, 3.2])
     assert robot.urdf_path.name == "ur5_robot.urdf"
     assert robot.visual_model.ngeoms > 0  # meshes resolve through package://
+
+
+def test_example_robot_data_loads_without_its_python_loaders(monkeypatch) -> None:
+    # issue 12 item 7: the URDFs are read from example-robot-data's files; neither the
+    # loaders package nor the example_robot_data Python module is needed (pip would
+    # otherwise download two versions of the 130 MB package).
+    monkeypatch.setitem(sys.modules, "example_robot_data", None)  # import -> ImportError
+    monkeypatch.setitem(sys.modules, "example_robot_data.robots_loader", None)
+    robot = load_robot("example-robot-data:ur5")
+    assert robot.urdf_path.name == "ur5_robot.urdf" and robot.visual_model.ngeoms > 0
+    assert load_robot("example-robot-data:ur_description/urdf/ur5_robot.urdf").n_joints == 6
+    assert load_robot("example-robot-data:ur3").urdf_path.name == "ur3_robot.urdf"
+    with pytest.raises(RobotError, match="no robot 'nosuchbot'.*panda.*ur5"):
+        load_robot("example-robot-data:nosuchbot")
+    with pytest.raises(RobotError, match="no robot"):
+        load_robot("example-robot-data:../../../etc/passwd.urdf")
+
+
+def test_install_does_not_pull_the_loaders_package() -> None:
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    everything = meta["dependencies"] + sum(meta["optional-dependencies"].values(), [])
+    assert not [d for d in everything if d.startswith("example-robot-data-loaders")]
+    # The 400 MB of example robots are an extra (and in the test extra), not a dependency.
+    assert not [d for d in meta["dependencies"] if d.startswith("example-robot-data")]
+    assert any(d.startswith("example-robot-data") for d in meta["optional-dependencies"]["test"])
+
+
+def test_missing_example_robot_data_says_how_to_install(monkeypatch) -> None:
+    import importlib.metadata
+
+    def missing(name: str):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", missing)
+    with pytest.raises(RobotError, match=r"pip install 'hstraj\[examples\]'"):
+        load_robot("example-robot-data:ur5")
 
 
 def test_panda_arm_subset_keeps_fingers_neutral() -> None:

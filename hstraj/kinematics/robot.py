@@ -22,8 +22,9 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
+from hstraj.kinematics.example_robots import example_robot_urdf
 from hstraj.kinematics.mimic import Mimic, Mimics, mimic_table
-from hstraj.kinematics.urdf import ERD_PREFIX, _checked_urdf, _erd_urdf
+from hstraj.kinematics.urdf import ERD_PREFIX, _checked_urdf
 
 FloatArray = NDArray[np.float64]
 
@@ -410,7 +411,7 @@ def load_robot(
     text_source = os.fspath(source)
     extra_dirs: list[Path] = []
     if text_source.startswith(ERD_PREFIX):
-        urdf_path, extra_dirs = _erd_urdf(text_source[len(ERD_PREFIX):].strip())
+        urdf_path, extra_dirs = example_robot_urdf(text_source[len(ERD_PREFIX):].strip())
     else:
         urdf_path = Path(text_source).expanduser()
     urdf_path = urdf_path.resolve()

@@ -173,29 +173,3 @@ def _search_roots(file: Path, package_dirs: Sequence[str | os.PathLike[str]]) ->
     return roots
 
 
-def _erd_urdf(name: str) -> tuple[Path, list[Path]]:
-    """URDF path and package folders of an example-robot-data robot, without loading it."""
-    from example_robot_data.robots_loader import ROBOTS
-    from example_robot_data.utils import getModelPath
-
-    loader = ROBOTS.get(name)
-    if loader is None:
-        raise RobotError(
-            f"example-robot-data has no robot '{name}'; it has: {', '.join(sorted(ROBOTS))}"
-        )
-    if not loader.urdf_filename:
-        raise RobotError(
-            f"example-robot-data robot '{name}' is described in SDF, not URDF; hstraj loads "
-            "URDF only, choose another robot"
-        )
-    sub = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-    try:
-        model_dir = Path(getModelPath(sub))
-    except OSError:
-        raise RobotError(
-            f"example-robot-data robot '{name}': file {sub} is not installed; reinstall "
-            "example-robot-data"
-        ) from None
-    # Its URDFs name meshes package://example-robot-data/robots/...: the package folder
-    # is two levels above the robots folder.
-    return model_dir / sub, [(model_dir / ".." / "..").resolve()]
