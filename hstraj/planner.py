@@ -128,6 +128,7 @@ def plan(
             base_frame=case.robot.base_frame,
             tip_frame=case.robot.tip_frame,
         )
+    check_joint_counts(case, robot)  # before the IK, which needs the seed's length right
     q_via, ik_note = _case_via_points_and_note(case, robot)
     limits = case_limits(case, robot)
     _check_within_range(q_via, limits, robot.joint_names, case)
@@ -211,24 +212,42 @@ def _case_via_points_and_note(case: Case, robot: Robot) -> tuple[FloatArray, str
     return np.asarray(ik.q), note
 
 
-def case_limits(case: Case, robot: Robot) -> Limits:
-    """The limits a case plans against: the case's, else the URDF's (position, velocity)."""
+def check_joint_counts(case: Case, robot: Robot) -> None:
+    """Check every per-joint vector of a case against the joints the robot plans.
+
+    Raises:
+        CaseError: naming the vector(s) whose length is not ``robot.n_joints``.
+    """
     n = robot.n_joints
-    for key, vec in (
+    b = case.boundary
+    vectors = [
+        ("limits.velocity", case.velocity),
         ("limits.acceleration", case.acceleration),
         ("limits.jerk", case.jerk),
-        ("limits.velocity", case.velocity),
         ("robot.joint_limits.lower", case.robot.position_lower),
         ("robot.joint_limits.upper", case.robot.position_upper),
         ("robot.joint_limits.max_velocity", case.robot.max_velocity),
-    ):
-        if vec is not None and vec.shape[0] != n:
-            raise CaseError(
-                f"has {vec.shape[0]} entries but the robot plans {n} joints "
-                f"({', '.join(robot.joint_names)})",
-                file=case.path,
-                key=key,
-            )
+        ("ik.seed", case.ik_seed),
+    ]
+    if b is not None:
+        vectors += [(f"boundary.{k}", getattr(b, k)) for k in (
+            "start_velocity", "end_velocity", "start_acceleration", "end_acceleration")]
+    if case.via_q is not None:
+        vectors.append(("via_points[].q", case.via_q[0]))
+    bad = [(key, vec.shape[0]) for key, vec in vectors if vec is not None and vec.shape[0] != n]
+    if bad:
+        others = "".join(f"; {key} has {count}" for key, count in bad[1:])
+        raise CaseError(
+            f"has {bad[0][1]} entries but the robot plans {n} joints "
+            f"({', '.join(robot.joint_names)}){others}; give one entry per planned joint",
+            file=case.path,
+            key=bad[0][0],
+        )
+
+
+def case_limits(case: Case, robot: Robot) -> Limits:
+    """The limits a case plans against: the case's, else the URDF's (position, velocity)."""
+    check_joint_counts(case, robot)
     velocity = case.velocity
     if velocity is None:
         velocity = case.robot.max_velocity if case.robot.max_velocity is not None else None

@@ -18,10 +18,29 @@ def _raw() -> dict:
     return tomllib.loads(bundled_case_path().read_text())
 
 
-def test_bundled_case_is_a_byte_copy_of_shared() -> None:
+def test_bundled_case_is_a_copy_of_shared() -> None:
+    # The same case; the comments of the shipped copy speak of the installed package.
     if not SHARED_CASE.exists():
         pytest.skip("../shared is not beside the project")
-    assert bundled_case_path().read_bytes() == SHARED_CASE.read_bytes()
+    assert tomllib.loads(bundled_case_path().read_text()) == tomllib.loads(
+        SHARED_CASE.read_text()
+    )
+
+
+def test_bundled_case_comments_point_at_files_of_the_install() -> None:
+    # issue 12 item 8: a user reads the installed file (site-packages/hstraj/data/...), where
+    # neither the project root nor ../paper/ exists; every path a comment names must.
+    import re
+
+    path = bundled_case_path()
+    comments = [line.split("#", 1)[1] for line in path.read_text().splitlines() if "#" in line]
+    tokens = [m for c in comments for m in re.findall(r"(?:[\w.-]+/)+[\w.-]*", c)]
+    # paths (a folder "x/" or a file "x/y.ext"), not units such as deg/s
+    named = [t for t in tokens if t.endswith("/") or "." in t.rsplit("/", 1)[1]]
+    assert named, "the comments name the files a user needs (the URDF)"
+    for rel in named:
+        assert (path.parent / rel).exists(), rel
+    assert not any("project root" in c for c in comments)
 
 
 def test_shipped_case_parses_to_radians() -> None:

@@ -197,3 +197,26 @@ def test_cubic_rest_test_ignores_the_accelerations_it_cannot_honour(method: str)
                           max_evals=1500)
     assert quintic.limit_mode == "penalty"
     np.testing.assert_allclose(quintic.trajectory([0.0], 2)[0], a, atol=1e-9)
+
+
+def test_a_short_limit_vector_is_named_by_the_robots_joint_count(tmp_path) -> None:
+    # issue 12 item 8: without robot.joint_names the robot says how many joints there are;
+    # the short vector is the one named, whichever comes first in the file.
+    from hstraj.case import bundled_case_path, case_from_dict, tomllib
+    from hstraj.errors import CaseError
+
+    raw = tomllib.loads(bundled_case_path().read_text())
+    raw["robot"]["urdf"] = str(hstraj.bundled_robot_path("qh165"))
+    del raw["robot"]["joint_names"]
+    del raw["robot"]["joint_limits"]
+    del raw["limits"]["velocity"]
+    raw["limits"]["acceleration"] = raw["limits"]["acceleration"][:5]
+    case = case_from_dict(raw)  # only the robot knows the joint count
+    with pytest.raises(CaseError, match=r"limits\.acceleration.*has 5 entries but the robot "
+                                        r"plans 6 joints") as err:
+        plan(case, max_evals=50)
+    assert "limits.jerk" not in str(err.value)
+    raw["boundary"]["end_velocity"] = [0.0] * 7
+    raw["limits"]["acceleration"] = raw["limits"]["jerk"]
+    with pytest.raises(CaseError, match="boundary.*end_velocity: 7"):
+        case_from_dict(raw)

@@ -177,3 +177,40 @@ def test_unwritable_plot_path_leaves_nothing(trajs, tmp_path):
     with pytest.raises(OutputError, match="regular file"):
         plot_profiles(cubic, LIMITS, path=blocker / "p.png")
     assert [p.name for p in tmp_path.iterdir()] == ["file"]
+
+
+def test_a_joint_that_barely_moves_is_a_flat_line(tmp_path):
+    # issue 12 item 8: rounding noise (1e-12 rad here) is not drawn as motion with an
+    # offset label; the joint is a flat line at its value.
+    from hstraj.spline import interpolate
+
+    q_via = np.zeros((4, 6))
+    q_via[:, 0] = np.radians([0.0, 40.0, -20.0, 10.0])
+    q_via[:, 1] = 0.3 + np.array([0.0, 1e-12, -1e-12, 0.0])  # joint 2 barely moves
+    traj = Trajectory(interpolate(q_via, [1.0, 0.7, 1.2], degree=5), NAMES)
+    for limits in (LIMITS, None):
+        fig = plot_profiles(traj, limits)
+        fig.canvas.draw()
+        for row in range(4):
+            ax = fig.axes[row * 6 + 1]
+            (line,) = _lines(ax, "profile")
+            y = np.asarray(line.get_ydata())
+            assert np.ptp(y) == 0.0, (row, np.ptp(y))
+            assert ax.yaxis.get_offset_text().get_text() == "", row
+            low, high = ax.get_ylim()
+            assert high - low > 1e-3  # a readable scale, not one of 1e-10 degrees
+        np.testing.assert_allclose(_lines(fig.axes[1], "profile")[0].get_ydata(),
+                                   np.degrees(0.3), rtol=1e-12)
+        # joint 1 moves: still drawn as it is
+        assert np.ptp(_lines(fig.axes[0], "profile")[0].get_ydata()) > 50.0
+
+
+def test_names_the_font_cannot_show_warn_nothing(trajs, tmp_path):
+    # issue 12 item 8: a CJK or emoji case name: no "Glyph ... missing" warning.
+    import warnings
+
+    _, quintic, _ = trajs
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = plot_profiles(quintic, LIMITS, title="焊接-ラ 😀 case", path=tmp_path / "p.png")
+    assert "case" in fig.get_suptitle() and (tmp_path / "p.png").is_file()

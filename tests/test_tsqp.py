@@ -143,3 +143,11 @@ def test_long_random_path_with_the_default_cache(rng: np.random.Generator, degre
     res = time_scaled_sqp(problem, max_evals=9000)
     assert res.success and res.status == Status.CONVERGED
     assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
+
+
+def test_message_says_it_is_tsqp(case) -> None:
+    # issue 12 item 8: the message names hstraj's method, not only the SLSQP inside it.
+    _, q, lim = case
+    problem = TimingProblem(q, lim, 5)
+    res = time_scaled_sqp(problem, max_evals=2000)
+    assert res.message.startswith("tsqp"), res.message

@@ -324,10 +324,18 @@ def _boundary(data: dict[str, Any], p: _Parser, ang: float) -> Boundary | None:
         b = p.table(data, "boundary")
         p.check_keys(b, _BOUNDARY_KEYS, "boundary")
         vecs = {k: p.joint_vector(b, k, f"boundary.{k}", scale=ang) for k in sorted(_BOUNDARY_KEYS)}
-        if p.n is None and not any(v is not None for v in vecs.values()):
+        given = {k: v.shape[0] for k, v in vecs.items() if v is not None}
+        if p.n is None and not given:
             boundary = None
         else:
-            zeros = np.zeros(p.n or 0)
+            if len(set(given.values())) > 1:  # only without robot.joint_names (else checked)
+                raise p.error(
+                    "the boundary vectors differ in length ("
+                    + ", ".join(f"{k}: {n}" for k, n in given.items())
+                    + "); give one entry per planned joint in each",
+                    "boundary",
+                )
+            zeros = np.zeros(p.n if p.n is not None else next(iter(given.values())))
 
             def pick(key: str) -> FloatArray:
                 vec = vecs[key]
@@ -405,6 +413,13 @@ def _via_points(
     if kinds == {"q"}:
         rows = [p.required_joint_vector(v, "q", f"via_points[{i}].q", scale=ang)
                 for i, v in enumerate(pts)]
+        short = [i for i, r in enumerate(rows) if r.shape[0] != rows[0].shape[0]]
+        if short:  # only without robot.joint_names (else checked against them)
+            raise p.error(
+                f"has {rows[short[0]].shape[0]} entries but via_points[0].q has "
+                f"{rows[0].shape[0]}; give one entry per planned joint in every via point",
+                f"via_points[{short[0]}].q",
+            )
         return np.array(rows, dtype=float), None, None
     xyz = np.array([p.fixed_vector(v, "xyz", f"via_points[{i}].xyz", 3) for i, v in enumerate(pts)])
     rpy = np.array([p.fixed_vector(v, "rpy", f"via_points[{i}].rpy", 3) for i, v in enumerate(pts)])
@@ -446,7 +461,11 @@ class _Parser:
 
     def __init__(self, file: Path | None) -> None:
         self.file = file
-        self.n: int | None = None  # number of planned joints, once known
+        # Number of planned joints when the case names them (robot.joint_names). Without
+        # names only the robot knows how many joints it plans: the lengths of the per-joint
+        # vectors are then checked against it when the case is planned
+        # (`hstraj.planner.check_joint_counts`), so that the short vector is the one named.
+        self.n: int | None = None
 
     def error(self, problem: str, key: str | None = None) -> CaseError:
         return CaseError(problem, file=self.file, key=key)
@@ -543,9 +562,7 @@ class _Parser:
         vec = self.vector(tbl, key, full, required=required)
         if vec is None:
             return None
-        if self.n is None:
-            self.n = int(vec.shape[0])
-        elif vec.shape[0] != self.n:
+        if self.n is not None and vec.shape[0] != self.n:
             raise self.error(
                 f"has {vec.shape[0]} entries but the case plans {self.n} joints; "
                 "give one entry per planned joint",

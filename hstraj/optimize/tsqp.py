@@ -376,8 +376,9 @@ def time_scaled_sqp(
         run = _dense if dense else _sparse_lp
         limit = max_iter if max_iter is not None else (200 if dense else 1000)
         status, message, nit = run(tracker, sens, start, limit, ftol)
+        message = f"tsqp: {message}"  # what ran is tsqp; SLSQP / SLP is its inner solver
     except StopRun as stop:
-        status, message = stop.status, stop.message
+        status, message = stop.status, f"tsqp: {stop.message}"
     if tracker.best_x is None:
         return OptimizeResult(
             x=problem.lower.copy(), fun=np.inf, success=False, status=Status.FAILED,

@@ -12,6 +12,7 @@ stays open after they are dropped.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Sequence
@@ -58,8 +59,35 @@ _SPLINE_NAMES = {3: "cubic", 5: "quintic"}
 
 
 def plain_text(text: object) -> str:
-    """Make ``text`` print literally in matplotlib: escape ``$`` so it cannot start mathtext."""
-    return str(text).replace("$", r"\$")
+    """Make ``text`` print literally in matplotlib: escape ``$`` so it cannot start mathtext.
+
+    Characters that none of matplotlib's fonts for text can draw (a CJK or emoji case name
+    with the default DejaVu Sans) become ``?``: matplotlib would draw an empty box and warn
+    once per character and file.
+    """
+    out = str(text).replace("$", r"\$")
+    if out.isascii():
+        return out
+    drawable = _drawable_codepoints()
+    return "".join(c if ord(c) in drawable or not c.isprintable() else "?" for c in out)
+
+
+@functools.cache
+def _drawable_codepoints() -> frozenset[int]:
+    """Code points of the fonts matplotlib uses for text now (its fallback list included)."""
+    from matplotlib import font_manager
+    from matplotlib.ft2font import FT2Font
+
+    prop = font_manager.FontProperties()
+    finder = getattr(font_manager.fontManager, "_find_fonts_by_props", None)
+    paths = finder(prop) if finder is not None else [font_manager.findfont(prop)]
+    points: set[int] = set()
+    for path in paths:
+        try:
+            points.update(FT2Font(str(path)).get_charmap())
+        except (OSError, RuntimeError):  # an unreadable font: its glyphs are not drawable
+            continue
+    return frozenset(points)
 
 
 def _trajectory_of(item: Any) -> Trajectory:
@@ -141,16 +169,42 @@ def _limit_values(limits: Any, n_joints: int) -> dict[str, list[tuple[float, ...
     return out
 
 
+# A joint whose position samples spread less than this [deg] (relative to its angle, at
+# least 1 deg) does not move: what remains is rounding noise of the spline, drawn as flat
+# lines (its value, and zero derivatives) rather than as motion with an offset label.
+_AT_REST = 1e-6
+
+
+def _flat_value(data: FloatArray, tol: float = _AT_REST) -> float | None:
+    """The value of samples that do not change (0 for noise around 0), else None."""
+    lo, hi = float(np.min(data)), float(np.max(data))
+    size = max(1.0, abs(lo), abs(hi))
+    if hi - lo > tol * size:
+        return None
+    mid = 0.5 * (lo + hi)
+    return 0.0 if abs(mid) <= tol * size else mid
+
+
+def _drawn(values: list[FloatArray], order: int, joint: int) -> FloatArray:
+    """Samples of one joint and derivative [deg...] to draw: flat if the joint is at rest."""
+    data = np.degrees(values[order][:, joint])
+    rest = _flat_value(np.degrees(values[0][:, joint]))
+    if rest is None:
+        return data
+    return np.full_like(data, rest if order == 0 else 0.0)
+
+
 def _draw_limits(ax: Axes, quantity: str, values: tuple[float, ...], data: FloatArray) -> None:
     for value in values:
         line = ax.axhline(value, **LIMIT_STYLE)
         line.set_gid(f"limit:{quantity}")
-    lo, hi = float(np.min(data)), float(np.max(data))
-    span = max(hi - lo, 1e-9)
+    flat = _flat_value(data)  # a joint at rest: a readable scale around its value
+    lo, hi = (flat, flat) if flat is not None else (float(np.min(data)), float(np.max(data)))
+    pad = 0.15 * max(hi - lo, 1e-9) if flat is None else max(1.0, 0.05 * abs(flat))
     if quantity == "position":
         # joint ranges (e.g. +-185 deg) dwarf the motion: keep the view on the motion and
         # name the range in the corner when a bound is out of view
-        view = (lo - 0.15 * span, hi + 0.15 * span)
+        view = (lo - pad, hi + pad)
         ax.set_ylim(*view)
         hidden = [v for v in values if not view[0] <= v <= view[1]]
         if hidden:
@@ -166,6 +220,8 @@ def _draw_limits(ax: Axes, quantity: str, values: tuple[float, ...], data: Float
     elif values:
         top = max(max(abs(v) for v in values), abs(lo), abs(hi))
         ax.set_ylim(-1.12 * top, 1.12 * top)
+    elif flat is not None:
+        ax.set_ylim(lo - pad, hi + pad)
 
 
 def _grid(
@@ -244,15 +300,15 @@ def plot_profiles(
     if torque is not None:
         _torque_row(axes[len(QUANTITIES)], t, torque, values, via_t)
     for i, (quantity, order, _) in enumerate(QUANTITIES):
-        data = np.degrees(values[order])
         for j in range(n):
             ax = axes[i, j]
             for tv in via_t:
                 ax.axvline(tv, **VIA_STYLE).set_gid("via")
-            ax.plot(t, data[:, j], color=LINE_COLORS[0], linewidth=1.3, gid="profile")
+            drawn = _drawn(values, order, j)
+            ax.plot(t, drawn, color=LINE_COLORS[0], linewidth=1.3, gid="profile")
             if order == 0:
                 ax.plot(via_t, via_q[:, j], "o", color="k", markersize=3.5, gid="via_points")
-            _draw_limits(ax, quantity, limit_values[quantity][j], data[:, j])
+            _draw_limits(ax, quantity, limit_values[quantity][j], drawn)
             ax.set_xlim(0.0, traj.duration)
 
     if title is None:
@@ -345,12 +401,12 @@ def plot_comparison(
     fig, axes = _grid(n, names)
     t_end = max(traj.duration for traj in trajs)
     for i, (quantity, order, _) in enumerate(QUANTITIES):
-        stacked = np.concatenate([np.degrees(v[order]) for _, v in dense])
         for j in range(n):
+            stacked = np.concatenate([_drawn(v, order, j) for _, v in dense])
             ax = axes[i, j]
             for k, (traj, (t, values)) in enumerate(zip(trajs, dense, strict=True)):
                 style = {"color": LINE_COLORS[k], "linestyle": LINE_STYLES[k], "linewidth": 1.3}
-                ax.plot(t, np.degrees(values[order][:, j]), gid=f"profile:{k}", **style)
+                ax.plot(t, _drawn(values, order, j), gid=f"profile:{k}", **style)
                 if order == 0:
                     ax.plot(
                         traj.via_times,
@@ -360,7 +416,7 @@ def plot_comparison(
                         markersize=3.0,
                         gid=f"via_points:{k}",
                     )
-            _draw_limits(ax, quantity, limit_values[quantity][j], stacked[:, j])
+            _draw_limits(ax, quantity, limit_values[quantity][j], stacked)
             ax.set_xlim(0.0, t_end)
 
     handles = [
