@@ -19,6 +19,7 @@ them are first used.
 from __future__ import annotations
 
 import importlib
+import logging
 from typing import TYPE_CHECKING, Any
 
 from hstraj._version import __version__
@@ -47,7 +48,11 @@ from hstraj.timing.constraints import (
 )
 from hstraj.timing.limits import Boundary, Limits
 
+# The library logs to "hstraj.*" and leaves the handlers to the application (hstraj.logs).
+logging.getLogger("hstraj").addHandler(logging.NullHandler())
+
 if TYPE_CHECKING:
+    from hstraj.batch import plan_many
     from hstraj.kinematics.dynamics import InverseDynamics
     from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
     from hstraj.kinematics.payload import Payload
@@ -98,6 +103,7 @@ __all__ = [
     "load_robot",
     "plan",
     "plan_joints",
+    "plan_many",
     "plot_profiles",
     "pose_from_xyz_rpy",
     "solve",
@@ -115,6 +121,7 @@ _LAZY = {
     "solve": "hstraj.methods",
     "TimingProblem": "hstraj.timing.problem",
     "plan": "hstraj.planner",
+    "plan_many": "hstraj.batch",
     "plot_profiles": "hstraj.viz.plotting",
     "Robot": "hstraj.kinematics.robot",
     "load_robot": "hstraj.kinematics.robot",

@@ -7,6 +7,7 @@ interrupted); ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -23,6 +24,9 @@ METHODS = ("tsqp", "nhs", "ihs", "hs", "sqp")
 DEFAULT_METHOD = "tsqp"
 #: Kept equal to the names in hstraj.presets.PRESETS (a test checks).
 PRESETS = ("paper",)
+# What the commands report (summary, files written) goes through the hstraj logger:
+# --quiet shows warnings only, --verbose adds the library's DEBUG messages.
+_log = logging.getLogger("hstraj.cli")
 
 
 def _positive_float(text: str) -> float:
@@ -81,8 +85,12 @@ def _add_planning_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=_positive_float, default=DEFAULT_RATE, metavar="HZ",
                    help="sample rate of trajectory.csv/json (default: 250 Hz)")
     p.add_argument("--no-html", action="store_true", help="skip animation.html")
-    p.add_argument("--no-plots", action="store_true", help="skip profiles.png/.svg")
+    p.add_argument("--no-plots", action="store_true", help="skip the plots (profiles.png)")
+    p.add_argument("--svg", action="store_true",
+                   help="write the plots as SVG too (profiles.svg, comparison.svg)")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.add_argument("--verbose", action="store_true",
+                   help="log more (robot, IK, each stage's time, each file) on stderr")
     p.add_argument("--debug", action="store_true", help="show tracebacks on errors")
 
 
@@ -120,6 +128,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default: ./hstraj-out/demo/)")
     _add_planning_options(d)
 
+    b = sub.add_parser("batch", help="plan many case files, in parallel or on a Dask cluster")
+    b.add_argument("cases", type=Path, nargs="+", metavar="CASE", help="case files (TOML)")
+    b.add_argument("--spline", choices=["quintic", "cubic"], default="quintic",
+                   help="spline degree (default: quintic)")
+    b.add_argument("--out", type=Path, default=Path("hstraj-out"), metavar="DIR",
+                   help="case i goes to DIR/<case name>/, the table to DIR/summary.csv "
+                        "(default: ./hstraj-out/)")
+    b.add_argument("--jobs", type=_positive_int, default=None, metavar="N",
+                   help="local worker processes (default: one per CPU)")
+    b.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on this Dask scheduler (e.g. tcp://10.0.0.5:8786) instead of "
+                        "local processes; needs pip install 'hstraj[dask]'")
+    _add_planning_options(b)
+
     k = sub.add_parser("ik", help="print the joint via points of a case (inverse kinematics)")
     k.add_argument("case", type=Path, help="the case file (TOML)")
     k.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -129,11 +151,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = build_parser().parse_args(argv)
+    from hstraj.logs import configure_cli_logging
+
+    configure_cli_logging(quiet=getattr(args, "quiet", False),
+                          verbose=getattr(args, "verbose", False))
     try:
         if args.command == "plan":
             return _cmd_plan(args)
         if args.command == "demo":
             return _cmd_demo(args)
+        if args.command == "batch":
+            return _cmd_batch(args)
         return _cmd_ik(args)
     except KeyboardInterrupt:
         print("hstraj: interrupted; no partial file was left behind", file=sys.stderr)
@@ -191,10 +219,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         check_bag_target(args.bag)
     result = _plan_one(case, args, args.spline)
     written = write_outputs(result, out, rate=args.rate, html=not args.no_html,
-                            plots=not args.no_plots, bag=args.bag)
-    if not args.quiet:
-        print(result.summary())
-        print(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
+                            plots=not args.no_plots, bag=args.bag, svg=args.svg)
+    _log.info(result.summary())
+    _log.info(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
     return 0 if result.feasible else 1
 
 
@@ -215,18 +242,41 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         sub = out / spline
         prepare_out(sub)
         written = write_outputs(result, sub, rate=args.rate, html=not args.no_html,
-                                plots=not args.no_plots)
-        if not args.quiet:
-            print(result.summary())
-            print(f"wrote {len(written)} files to {sub}/")
+                                plots=not args.no_plots, svg=args.svg)
+        _log.info(result.summary())
+        _log.info(f"wrote {len(written)} files to {sub}/")
         status = status or (0 if result.feasible else 1)
     if not args.no_plots:
         from hstraj.viz.plotting import plot_comparison
 
-        plot_comparison(results, out / "comparison.png")
-        if not args.quiet:
-            print(f"wrote {out / 'comparison.png'}")
+        plot_comparison(results, out / "comparison.png",
+                        formats=("png", "svg") if args.svg else ("png",))
+        _log.info(f"wrote {out / 'comparison.png'}")
     return status
+
+
+def _cmd_batch(args: argparse.Namespace) -> int:
+    from hstraj.batch import BatchOptions, dask_executor, plan_many
+
+    options = BatchOptions(
+        spline=args.spline, method=args.method, seed=args.seed, limit_mode=args.limit_mode,
+        max_evals=args.max_evals, stop_below=args.stop_below, polish=args.polish,
+        rate=args.rate, html=not args.no_html, plots=not args.no_plots, svg=args.svg,
+    )
+    progress = not args.quiet and sys.stderr.isatty()
+    if args.scheduler is None:
+        rows = plan_many(args.cases, out=args.out, options=options, jobs=args.jobs,
+                         progress=progress)
+    else:
+        with dask_executor(args.scheduler) as executor:
+            rows = plan_many(args.cases, executor, out=args.out, options=options,
+                             progress=progress)
+    failed = [r for r in rows if r.error]
+    infeasible = [r for r in rows if not r.error and not r.feasible]
+    _log.info(f"{len(rows)} cases: {len(rows) - len(failed) - len(infeasible)} planned, "
+              f"{len(infeasible)} infeasible, {len(failed)} failed; table in "
+              f"{args.out / 'summary.csv'}")
+    return 2 if failed else 1 if infeasible else 0
 
 
 def _plan_one(

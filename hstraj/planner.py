@@ -7,6 +7,8 @@ joint via points, and `solve` runs the method and makes the exact final check.
 
 from __future__ import annotations
 
+import logging
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -50,6 +52,8 @@ __all__ = [
     "plan",
     "plan_joints",
 ]
+
+_log = logging.getLogger(__name__)
 
 #: The method names of the registry `hstraj.methods.METHODS`, default first.
 METHODS = tuple(_REGISTRY)
@@ -128,8 +132,13 @@ def plan(
             base_frame=case.robot.base_frame,
             tip_frame=case.robot.tip_frame,
         )
+    _log.debug("robot %s: plans %d joints (%s), tip %s in %s", robot.source, robot.n_joints,
+               ", ".join(robot.joint_names), robot.tip_frame, robot.base_frame)
     check_joint_counts(case, robot)  # before the IK, which needs the seed's length right
+    start = time.perf_counter()
     q_via, ik_note = _case_via_points_and_note(case, robot)
+    _log.debug("%d joint via points (%s, %.3f s)", q_via.shape[0],
+               "inverse kinematics" if case.is_cartesian else "given", time.perf_counter() - start)
     limits = case_limits(case, robot)
     _check_within_range(q_via, limits, robot.joint_names, case)
     inverse_dynamics = None
@@ -164,6 +173,9 @@ def plan(
     if ik_note:
         result = replace(result, message=f"{result.message}; {ik_note}" if result.message
                          else ik_note)
+    _log.debug("%s %s %s: T = %.6f s, feasible %s, %d evaluations, optimizer %.3f s",
+               case.name, spline, result.method, result.total_time, result.feasible,
+               result.evaluations, result.wall_time)
     return result
 
 

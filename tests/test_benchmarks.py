@@ -216,3 +216,26 @@ def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> 
         assert data["summary"]["paths"] == 3 and data["summary"]["crashes"] == 0
     else:
         assert data["problems"][0]["n_via"] == 4 and data["problems"][0]["total_time"] > 0
+
+
+def test_bench_demo_smoke(tmp_path: Path) -> None:
+    # One cold run of each tree (HEAD exported by git archive, and this tree), small demo.
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
+                      capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    small = "--no-html --no-plots --max-evals 50"
+    proc = subprocess.run(
+        [sys.executable, str(root / "benchmarks" / "bench_demo.py"), "--before", "HEAD",
+         "--runs", "1", "--warmup", "0", "--before-args", small, "--after-args", small,
+         "--out", str(tmp_path), "--quiet"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads((tmp_path / "demo.json").read_text())
+    assert len(data["runs"]["before"]) == len(data["runs"]["after"]) == 1
+    assert data["stats"]["after"]["wall"]["median"] > 0
+    assert "speed-up" in (tmp_path / "demo.md").read_text()

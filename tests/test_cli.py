@@ -29,8 +29,8 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 def test_plan_writes_every_file(planned: tuple[Path, dict]) -> None:
     out, _ = planned
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["animation.html", "profiles.png", "profiles.svg", "result.json",
-                     "trajectory.csv", "trajectory.json"]
+    assert names == ["animation.html", "profiles.png", "result.json", "trajectory.csv",
+                     "trajectory.json"]
 
 
 def test_result_json_is_consistent(planned: tuple[Path, dict]) -> None:
@@ -88,6 +88,8 @@ def test_demo_writes_both_degrees_and_comparison(tmp_path: Path) -> None:
     code = main(["demo", "--out", str(tmp_path), "--max-evals", "600", "--quiet", "--no-html"])
     assert code == 0
     assert (tmp_path / "comparison.png").stat().st_size > 10_000
+    # issue 12 item 6: PNG only by default (SVG on request, below)
+    assert not list(tmp_path.rglob("*.svg"))
     for spline in ("quintic", "cubic"):
         res = json.loads((tmp_path / spline / "result.json").read_text())
         assert res["spline"] == spline and res["feasible"]
@@ -184,3 +186,62 @@ def test_plan_refuses_an_existing_bag_folder_before_planning(
     err = capsys.readouterr().err
     assert code == 2 and "bag folder" in err and "exists" in err and err.count("\n") == 1
     assert not (tmp_path / "out" / "result.json").exists()
+
+
+def test_unicode_case_name_plans_without_glyph_warnings(tmp_path: Path) -> None:
+    # issue 12 item 8: a CJK/emoji name the plot font lacks; --quiet prints nothing at all.
+    from hstraj.io.case import bundled_robot_path
+
+    text = bundled_case_path().read_text().replace('name = "qh165-spot-weld"', 'name = "焊接-ラ😀"')
+    text = text.replace('urdf = "robots/qh165.urdf"', f'urdf = "{bundled_robot_path()}"')
+    case = tmp_path / "c.toml"
+    case.write_text(text, encoding="utf-8")
+    proc = subprocess.run(
+        [sys.executable, "-m", "hstraj.cli", "plan", str(case), "--out", str(tmp_path / "o"),
+         "--max-evals", "200", "--no-html", "--quiet"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == "" and proc.stderr == ""
+    assert (tmp_path / "o" / "profiles.png").is_file()
+
+
+def test_output_goes_through_the_hstraj_logger(tmp_path: Path, caplog) -> None:
+    # issue 12 item 8: what is printed is logged to "hstraj"; --verbose adds DEBUG records.
+    import logging
+
+    args = ["plan", str(bundled_case_path()), "--max-evals", "200", "--out", str(tmp_path),
+            "--no-html", "--no-plots"]
+    with caplog.at_level(logging.DEBUG, logger="hstraj"):
+        logging.getLogger("hstraj").propagate = True  # let caplog see the records
+        try:
+            assert main([*args, "--verbose"]) == 0
+        finally:
+            logging.getLogger("hstraj").propagate = False
+    infos = [r for r in caplog.records if r.levelno == logging.INFO]
+    debugs = [r for r in caplog.records if r.levelno == logging.DEBUG]
+    assert any("T = " in r.getMessage() for r in infos)
+    assert any(r.name == "hstraj.planner" and "via points" in r.getMessage() for r in debugs)
+
+
+def test_verbose_prints_more_and_quiet_nothing(tmp_path: Path, capsys) -> None:
+    args = ["plan", str(bundled_case_path()), "--max-evals", "200", "--out", str(tmp_path),
+            "--no-html", "--no-plots"]
+    assert main([*args, "--quiet"]) == 0
+    quiet = capsys.readouterr()
+    assert quiet.out == "" and quiet.err == ""
+    assert main(args) == 0
+    normal = capsys.readouterr()
+    assert "T = " in normal.out and normal.err == ""
+    assert main([*args, "--verbose"]) == 0
+    verbose = capsys.readouterr()
+    assert verbose.out.splitlines()[0] == normal.out.splitlines()[0]  # the same plan, T = ...
+    assert "[hstraj.planner]" in verbose.err and "via points" in verbose.err
+
+
+def test_svg_on_request(tmp_path: Path) -> None:
+    code = main(["demo", "--out", str(tmp_path), "--max-evals", "200", "--quiet", "--no-html",
+                 "--svg"])
+    assert code == 0
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*.svg")) == [
+        "comparison.svg", "cubic/profiles.svg", "quintic/profiles.svg"]

@@ -202,8 +202,8 @@ def test_cubic_rest_test_ignores_the_accelerations_it_cannot_honour(method: str)
 def test_a_short_limit_vector_is_named_by_the_robots_joint_count(tmp_path) -> None:
     # issue 12 item 8: without robot.joint_names the robot says how many joints there are;
     # the short vector is the one named, whichever comes first in the file.
-    from hstraj.case import bundled_case_path, case_from_dict, tomllib
     from hstraj.errors import CaseError
+    from hstraj.io.case import bundled_case_path, case_from_dict, tomllib
 
     raw = tomllib.loads(bundled_case_path().read_text())
     raw["robot"]["urdf"] = str(hstraj.bundled_robot_path("qh165"))

@@ -58,7 +58,7 @@ def test_profiles_layout_limits_and_files(trajs, tmp_path):
     result = SimpleNamespace(
         trajectory=quintic, limits=LIMITS, case_name="qh165", spline="quintic", method="nhs"
     )
-    fig = plot_profiles(result, path=tmp_path / "profiles.png")
+    fig = plot_profiles(result, path=tmp_path / "profiles.png", formats=("png", "svg"))
     _check_png_svg(tmp_path / "profiles")
     assert len(fig.axes) == 4 * 6
     axes = np.array(fig.axes).reshape(4, 6)
@@ -130,7 +130,7 @@ def test_comparison_two_styles_and_legend(trajs, tmp_path):
         SimpleNamespace(trajectory=cubic, spline="cubic", limits=LIMITS, case_name="qh165"),
         SimpleNamespace(trajectory=quintic, spline="quintic", limits=LIMITS, case_name="qh165"),
     ]
-    fig = plot_comparison(results, tmp_path / "comparison")
+    fig = plot_comparison(results, tmp_path / "comparison", formats=["png", "svg"])
     _check_png_svg(tmp_path / "comparison")
     assert len(fig.axes) == 24
     for ax in fig.axes:
@@ -182,7 +182,7 @@ def test_unwritable_plot_path_leaves_nothing(trajs, tmp_path):
 def test_a_joint_that_barely_moves_is_a_flat_line(tmp_path):
     # issue 12 item 8: rounding noise (1e-12 rad here) is not drawn as motion with an
     # offset label; the joint is a flat line at its value.
-    from hstraj.spline import interpolate
+    from hstraj.spline.bspline import interpolate
 
     q_via = np.zeros((4, 6))
     q_via[:, 0] = np.radians([0.0, 40.0, -20.0, 10.0])
@@ -214,3 +214,14 @@ def test_names_the_font_cannot_show_warn_nothing(trajs, tmp_path):
         warnings.simplefilter("error")
         fig = plot_profiles(quintic, LIMITS, title="焊接-ラ 😀 case", path=tmp_path / "p.png")
     assert "case" in fig.get_suptitle() and (tmp_path / "p.png").is_file()
+
+
+def test_png_by_default_svg_on_request(trajs, tmp_path):
+    # issue 12 item 6: one PNG unless SVG is asked for (an SVG costs as much as the PNG).
+    _, quintic, _ = trajs
+    plot_profiles(quintic, LIMITS, path=tmp_path / "a.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png"]
+    plot_profiles(quintic, LIMITS, path=tmp_path / "b", formats=("svg",))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.svg"]
+    with pytest.raises(OutputError, match="formats"):
+        plot_profiles(quintic, LIMITS, path=tmp_path / "c", formats=("pdf",))

@@ -382,7 +382,7 @@ def test_names_are_literal_text_in_plots(evil_robot: Any, tmp_path: Path) -> Non
 
     result = _plan_for(evil_robot, EVIL_CASE)
     with matplotlib.rc_context({"svg.fonttype": "none"}):  # text stays text in the SVG
-        fig = plot_profiles(result, path=tmp_path / "profiles.png")
+        fig = plot_profiles(result, path=tmp_path / "profiles.png", formats=("png", "svg"))
         comparison = plot_comparison([result, result], tmp_path / "comparison.png")
     try:
         titles = [fig.axes[j].title for j in range(len(EVIL_JOINTS))]

@@ -1,4 +1,4 @@
-"""The files of a plan: result.json, trajectory.csv/.json, profiles.png/.svg, animation.html.
+"""The files of a plan: result.json, trajectory.csv/.json, profiles.png (.svg), animation.html.
 
 `write_outputs` writes them all or none (staged in a hidden folder, then moved); the CLI
 calls it after `prepare_out` has checked the folder before any work is done.
@@ -68,8 +68,9 @@ def write_outputs(
     plots: bool = True,
     effort: ArrayLike | None = None,
     bag: Path | None = None,
+    svg: bool = False,
 ) -> list[Path]:
-    """Write result.json, trajectory.csv/.json, profiles.png/.svg and animation.html.
+    """Write result.json, trajectory.csv/.json, profiles.png (.svg) and animation.html.
 
     All or nothing: the files are written (each atomically) into a hidden staging folder
     inside ``out`` and moved into ``out`` only once every one of them is complete, so a
@@ -81,12 +82,13 @@ def write_outputs(
         out: the output folder (see `prepare_out`).
         rate: sample rate of trajectory.csv/.json and the bag [Hz].
         html: write animation.html (when the result has a robot).
-        plots: write profiles.png/.svg.
+        plots: write profiles.png (and profiles.svg with ``svg``).
         effort: joint efforts at the samples (N, n_joints) [N m or N] for the ``effort`` of
             trajectory.json and the bag and the ``J_effort`` columns of trajectory.csv, on
             the grid of ``result.trajectory.sample(rate)``; None: the plan's torques when it
             was planned against torque limits (`plan_efforts`), else none.
         bag: also write a ROS 2 bag folder here (must not exist; see `hstraj.io.rosbag`).
+        svg: write profiles.svg too (off by default: it takes as long as the PNG).
 
     Returns:
         The paths written.
@@ -95,8 +97,9 @@ def write_outputs(
         OutputError: a file cannot be written (nothing of this run is left in ``out``).
     """
     names = ["result.json", "trajectory.csv", "trajectory.json"]
+    formats = ("png", "svg") if svg else ("png",)
     if plots:
-        names += ["profiles.png", "profiles.svg"]
+        names += [f"profiles.{fmt}" for fmt in formats]
     if html and result.robot is not None:
         names.append("animation.html")
     for name in names:  # checked first: the final moves must not fail half-way
@@ -122,7 +125,7 @@ def write_outputs(
         if plots:
             from hstraj.viz.plotting import plot_profiles
 
-            plot_profiles(result, path=stage / "profiles.png")
+            plot_profiles(result, path=stage / "profiles.png", formats=formats)
         if html and result.robot is not None:
             from hstraj.viz.animation import export_result_html
 

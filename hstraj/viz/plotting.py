@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["QUANTITIES", "plot_comparison", "plot_profiles", "plain_text"]
+__all__ = ["FORMATS", "QUANTITIES", "plot_comparison", "plot_profiles", "plain_text"]
 
 #: Rows of the grid: (name, derivative order, unit shown).
 QUANTITIES = (
@@ -224,13 +224,27 @@ def _draw_limits(ax: Axes, quantity: str, values: tuple[float, ...], data: Float
         ax.set_ylim(lo - pad, hi + pad)
 
 
+# Fixed margins [in] instead of matplotlib's constrained layout, which measured every tick
+# label of the 4 x n axes twice per saved file and took half of `hstraj demo`'s time.
+_MARGINS = {"left": 0.85, "right": 0.2, "top": 0.6, "bottom": 0.75}
+_GAPS = {"wspace": 0.32, "hspace": 0.12}  # fractions of the mean axes width / height
+
+
 def _grid(
     n_joints: int, joint_names: Sequence[str], extra: Sequence[tuple[str, str]] = ()
 ) -> tuple[Figure, NDArray[Any]]:
     from matplotlib.figure import Figure
 
     rows = [(q[0], q[2]) for q in QUANTITIES] + list(extra)
-    fig = Figure(figsize=(1.0 + 2.7 * n_joints, 2.25 * len(rows)), layout="constrained")
+    width, height = 1.0 + 2.7 * n_joints, 2.25 * len(rows)
+    fig = Figure(figsize=(width, height))
+    fig.subplots_adjust(
+        left=_MARGINS["left"] / width,
+        right=1.0 - _MARGINS["right"] / width,
+        top=1.0 - _MARGINS["top"] / height,
+        bottom=_MARGINS["bottom"] / height,
+        **_GAPS,
+    )
     axes = fig.subplots(len(rows), n_joints, sharex=True, squeeze=False)
     for j, name in enumerate(joint_names):
         axes[0, j].set_title(plain_text(name), fontsize=10)
@@ -243,12 +257,23 @@ def _grid(
     return fig, axes
 
 
-def _save(fig: Figure, path: str | os.PathLike[str]) -> list[Path]:
-    """Write ``<stem>.png`` and ``<stem>.svg`` atomically; return both paths."""
+FORMATS = ("png", "svg")
+
+
+def _check_formats(formats: Sequence[str]) -> tuple[str, ...]:
+    chosen = tuple(formats) if not isinstance(formats, str) else (formats,)
+    bad = [f for f in chosen if f not in FORMATS]
+    if bad or not chosen:
+        raise OutputError(f"formats must be a non-empty choice of {FORMATS}, got {formats!r}")
+    return chosen
+
+
+def _save(fig: Figure, path: str | os.PathLike[str], formats: Sequence[str]) -> list[Path]:
+    """Write ``<stem>.<format>`` for each format atomically; return the paths."""
     target = Path(path)
     stem = target.with_suffix("") if target.suffix.lower() in (".png", ".svg") else target
     written = []
-    for fmt in ("png", "svg"):
+    for fmt in _check_formats(formats):
         out = stem.with_name(f"{stem.name}.{fmt}")
         with atomic_path(out) as temp:
             fig.savefig(temp, format=fmt, dpi=120)
@@ -262,6 +287,7 @@ def plot_profiles(
     path: str | os.PathLike[str] | None = None,
     *,
     title: str | None = None,
+    formats: Sequence[str] = ("png",),
 ) -> Figure:
     """Plot position, velocity, acceleration and jerk of every joint (Figs. 4-7 layout).
 
@@ -271,9 +297,11 @@ def plot_profiles(
         limits: limits to draw as dashed lines, a `Limits` or a list of constraints
             (velocity, acceleration, jerk as +-limit, position range when given, and any
             constraint's `limit_lines`); default: the result's constraints or limits.
-        path: when given, the figure is written to ``<stem>.png`` and ``<stem>.svg``
-            (a ``.png``/``.svg`` suffix on ``path`` is replaced; any other is kept).
+        path: when given, the figure is written to ``<stem>.png`` (and ``<stem>.svg`` with
+            ``formats``; a ``.png``/``.svg`` suffix on ``path`` is replaced, any other kept).
         title: figure title; default names the case, spline, method and total time.
+        formats: the files to write at ``path``: "png" (default), "svg" or both (an SVG of
+            the 24 axes takes as long to write as the PNG).
 
     Returns:
         The figure: ``4 x n_joints`` axes, row-major (position, velocity, acceleration,
@@ -326,7 +354,7 @@ def plot_profiles(
             "dashed: limits    dotted: via times    dots: via points", fontsize=8, color="0.35"
         )
     if path is not None:
-        _save(fig, path)
+        _save(fig, path, formats)
     return fig
 
 
@@ -359,16 +387,18 @@ def plot_comparison(
     *,
     limits: Limits | Sequence[Constraint] | None = None,
     labels: Sequence[str] | None = None,
+    formats: Sequence[str] = ("png",),
 ) -> Figure:
     """Overlay several trajectories (e.g. cubic against quintic) as in Figs. 4-7 of the paper.
 
     Args:
         results: ``PlanResult`` objects or ``Trajectory`` objects over the same joints
             (one to four).
-        path: when given, written to ``<stem>.png`` and ``<stem>.svg``.
+        path: when given, written to ``<stem>.png`` (and ``.svg``, see ``formats``).
         limits: limits to draw (as in `plot_profiles`); default: the first result's.
         labels: legend labels; default: spline name (``result.spline`` or the degree).
             The total time is always appended.
+        formats: the files to write at ``path``: "png" (default), "svg" or both.
 
     Returns:
         The figure: ``4 x n_joints`` axes, one line style per result, a legend with each
@@ -426,11 +456,12 @@ def plot_comparison(
     for k, (item, traj) in enumerate(zip(items, trajs, strict=True)):
         base = labels[k] if labels is not None else _spline_name(item, traj)
         legend.append(plain_text(f"{base}:  T = {traj.duration:.4f} s"))
-    fig.legend(handles, legend, loc="outside lower center", ncols=len(legend), fontsize=9)
+    fig.legend(handles, legend, loc="lower center", bbox_to_anchor=(0.5, 0.0),
+               ncols=len(legend), fontsize=9, frameon=False)
     case = getattr(items[0], "case_name", None)
     head = f"{case} — " if case else ""
     kinds = " vs ".join(_spline_name(i, t) for i, t in zip(items, trajs, strict=True))
     fig.suptitle(plain_text(f"{head}{kinds} B-spline trajectories (dashed red: limits)"))
     if path is not None:
-        _save(fig, path)
+        _save(fig, path, formats)
     return fig
