@@ -182,7 +182,7 @@ def test_unwritable_plot_path_leaves_nothing(trajs, tmp_path):
 def test_a_joint_that_barely_moves_is_a_flat_line(tmp_path):
     # issue 12 item 8: rounding noise (1e-12 rad here) is not drawn as motion with an
     # offset label; the joint is a flat line at its value.
-    from hstraj.spline.bspline import interpolate
+    from hstraj.spline.piecewise import interpolate
 
     q_via = np.zeros((4, 6))
     q_via[:, 0] = np.radians([0.0, 40.0, -20.0, 10.0])
