@@ -45,8 +45,10 @@ BENCH_DIR = Path(__file__).resolve().parent
 RESULTS_DIR = BENCH_DIR / "results"
 #: Feasibility tolerance of the final check on peak / limit ratios (relative).
 FEASIBILITY_TOL = RATIO_TOL
-#: Spline names and degrees, as `hstraj.planner.SPLINES`.
-SPLINES = hstraj.planner.SPLINES
+#: Spline names and degrees. The benchmarks compare the paper's forms (its reference optima
+#: are for them): "cubic" here is the paper's cubic (degree 3 without extra knots, which
+#: `plan` calls "cubic-paper").
+SPLINES = {"quintic": 5, "cubic": 3}
 
 
 @dataclass(frozen=True)

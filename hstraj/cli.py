@@ -24,6 +24,10 @@ METHODS = ("tsqp", "nhs", "ihs", "hs", "sqp")
 DEFAULT_METHOD = "tsqp"
 #: Kept equal to the names in hstraj.presets.PRESETS (a test checks).
 PRESETS = ("paper",)
+SPLINES = ("quintic", "cubic", "cubic-paper")  # = hstraj.planner.SPLINES (a test checks)
+SPLINE_HELP = ("spline form (default: quintic); cubic meets the boundary velocities and "
+               "accelerations (two extra knots), cubic-paper is the paper's (knots at the via "
+               "points only: boundary velocities only)")
 # What the commands report (summary, files written) goes through the hstraj logger:
 # --quiet shows warnings only, --verbose adds the library's DEBUG messages.
 _log = logging.getLogger("hstraj.cli")
@@ -114,8 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("plan", help="plan a case file into result.json, samples, plots, HTML")
     p.add_argument("case", type=Path, help="the case file (TOML)")
-    p.add_argument("--spline", choices=["quintic", "cubic"], default=None,
-                   help="spline degree (default: quintic)")
+    p.add_argument("--spline", choices=list(SPLINES), default=None,
+                   help=SPLINE_HELP.replace("default: quintic", "default: quintic, or the preset's"))
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: ./hstraj-out/<case name>/)")
     p.add_argument("--bag", type=Path, default=None, metavar="DIR",
@@ -130,8 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("batch", help="plan many case files, in parallel or on a Dask cluster")
     b.add_argument("cases", type=Path, nargs="+", metavar="CASE", help="case files (TOML)")
-    b.add_argument("--spline", choices=["quintic", "cubic"], default="quintic",
-                   help="spline degree (default: quintic)")
+    b.add_argument("--spline", choices=list(SPLINES), default="quintic", help=SPLINE_HELP)
     b.add_argument("--out", type=Path, default=Path("hstraj-out"), metavar="DIR",
                    help="case i goes to DIR/<case name>/, the table to DIR/summary.csv "
                         "(default: ./hstraj-out/)")
@@ -246,6 +249,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         _log.info(result.summary())
         _log.info(f"wrote {len(written)} files to {sub}/")
         status = status or (0 if result.feasible else 1)
+    # The paper's cubic, for its total time beside the default cubic's (no files).
+    paper = _plan_one(case, args, "cubic-paper", robot=robot)
+    _log.info(paper.summary().splitlines()[0])
     if not args.no_plots:
         from hstraj.viz.plotting import plot_comparison
 

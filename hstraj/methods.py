@@ -23,6 +23,7 @@ from hstraj.optimize.sqp import SQPOptions, sqp
 from hstraj.optimize.tsqp import TSQPOptions, time_scaled_sqp
 from hstraj.presets import get_preset, options_for, resolve
 from hstraj.result import PlanResult
+from hstraj.spline.forms import BOUNDARY_MET, spline_name, unmet_boundary
 from hstraj.spline.piecewise import interpolate
 from hstraj.timing.constraints import PositionRange
 from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
@@ -37,7 +38,6 @@ DEFAULT_METHOD = "tsqp"
 DEFAULT_MAX_EVALS = 20_000
 #: The paper's SQP start (section 5): every interval 2.0 s.
 PAPER_SQP_START = 2.0
-SPLINE_NAMES = {3: "cubic", 5: "quintic"}
 
 
 @dataclass(frozen=True)
@@ -241,16 +241,17 @@ def _finish(
 ) -> PlanResult:
     """The exact final check on a spline built afresh, not on the optimizer's numbers."""
     q_via, degree, boundary = problem.q_via, problem.degree, problem.boundary
+    extra = problem.extra_knots
     rest = problem.rest_to_rest  # at rest in everything the spline form honours
     dt, notes = ran.dt, [ran.note] if ran.note else []
     try:
-        spline = interpolate(q_via, dt, degree, boundary)
+        spline = interpolate(q_via, dt, degree, boundary, extra_knots=extra)
     except SplineError as exc:
         # An optimizer that found nothing feasible may end on intervals too disparate to
         # build (SQP's last iterate); fall back to the timing the default box is built on.
         dt = problem.upper / 2.0
         try:
-            spline = interpolate(q_via, dt, degree, boundary)
+            spline = interpolate(q_via, dt, degree, boundary, extra_knots=extra)
         except SplineError:
             raise PlanningError(
                 f"the optimizer's best timing cannot be built ({exc}); raise max_evals or "
@@ -271,17 +272,21 @@ def _finish(
             factor = check.scale * (1.0 + SCALE_MARGIN * 10.0**attempt)
             total *= factor
             dt = dt * factor
-            spline = interpolate(q_via, dt, degree, boundary)
+            spline = interpolate(q_via, dt, degree, boundary, extra_knots=extra)
             check = verdict(problem.constraint_list, spline_segments(spline))
         if total > 1.0:
             notes.append(f"the optimizer's timing broke a limit, stretched {total:.6g} times")
+    name = spline_name(degree, extra)
+    unmet = unmet_boundary(name, spline)
+    if unmet:
+        notes.append(unmet)
     message = "; ".join([str(getattr(ran.opt, "message", "")), *notes]).strip("; ")
     if not check.feasible:
         message = f"{message}; the best timing found breaks a limit (see peak_ratio)".lstrip("; ")
     status = int(getattr(ran.opt, "status", Status.FAILED))
     return PlanResult(
         case_name="joints",
-        spline=SPLINE_NAMES.get(degree, f"degree-{degree}"),
+        spline=name,
         method=ran.method,
         seed=seed,
         limit_mode=problem.limit_mode,
@@ -308,4 +313,5 @@ def _finish(
         status=status,
         requested_method=requested,
         constraints=problem.constraint_list,
+        boundary_met=BOUNDARY_MET.get(name, ("velocity", "acceleration")),
     )

@@ -23,7 +23,7 @@ from hstraj.methods import DEFAULT_MAX_EVALS, DEFAULT_METHOD, PAPER_SQP_START, s
 from hstraj.methods import METHODS as _REGISTRY
 from hstraj.presets import resolve
 from hstraj.result import PlanResult
-from hstraj.spline.hermite import boundary_is_rest
+from hstraj.spline.forms import FORMS
 from hstraj.timing.constraints import Constraint
 from hstraj.timing.limits import Boundary, Limits
 from hstraj.timing.problem import LIMIT_MODES, TimingProblem, eq14_lower_bounds
@@ -60,7 +60,10 @@ METHODS = tuple(_REGISTRY)
 #: What `plan` and the command line use when no limit mode is named (the evidence for this
 #: and for `DEFAULT_METHOD` is in benchmarks/results/peers.md and table_v.md).
 DEFAULT_LIMIT_MODE = "scaled"
-SPLINES = {"cubic": 3, "quintic": 5}
+#: Spline forms and their degrees (`hstraj.spline.forms`): "cubic" meets the boundary
+#: velocities and accelerations (two extra knots), "cubic-paper" is the paper's cubic
+#: (knots at the via points only: boundary velocities only).
+SPLINES = {name: degree for name, (degree, _) in FORMS.items()}
 
 
 def plan(
@@ -398,8 +401,10 @@ def plan_joints(
         raise PlanningError(f"q_via must have shape (n_via >= 2, n_joints), got {q.shape}")
     if not np.all(np.isfinite(q)):
         raise PlanningError("q_via holds NaN or inf")
-    if spline in SPLINES and boundary_is_rest(boundary, SPLINES[spline]):
-        boundary = None  # at rest in everything the spline form honours
+    if boundary is not None and boundary.is_rest:
+        # All zero. Not "at rest in what the form honours": the paper's cubic must see (and
+        # refuse) non-zero end accelerations it cannot meet, not have them dropped.
+        boundary = None
     if boundary is not None and limit_mode == "scaled":
         limit_mode = "penalty"  # time scaling needs rest-to-rest boundaries
     constraints: Limits | Sequence[Constraint] = limits
@@ -409,10 +414,11 @@ def plan_joints(
         isinstance(constraints, Limits)) else None
     if torque is not None:
         refuse_gravity_at_via_points(q, torque, joint_names)
+    degree, extra_knots = FORMS[spline]
     try:
         problem = TimingProblem(
-            q, constraints, SPLINES[spline], boundary, limit_mode=limit_mode, upper=upper,
-            joint_names=joint_names,
+            q, constraints, degree, boundary, limit_mode=limit_mode, upper=upper,
+            joint_names=joint_names, extra_knots=extra_knots,
         )
     except PlanningError:
         if torque is not None:  # no feasible timing found: is gravity why?

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hstraj.optimize.base import History, Status
+from hstraj.spline.forms import unmet_boundary
 from hstraj.timing.constraints import Constraint
 from hstraj.timing.limits import Limits
 from hstraj.trajectory import Trajectory
@@ -27,7 +28,8 @@ class PlanResult:
 
     Attributes:
         case_name: name of the case planned ("joints" for `plan_joints` / `solve`).
-        spline: "cubic" or "quintic".
+        spline: "quintic", "cubic" (two extra knots: meets the boundary accelerations) or
+            "cubic-paper" (knots at the via points only: boundary velocities only).
         method: the method that actually ran: "tsqp", "nhs", "ihs", "hs" or "sqp" (tsqp
             falls back to "sqp" for boundaries that are not rest to rest).
         requested_method: the method asked for.
@@ -84,6 +86,8 @@ class PlanResult:
     requested_method: str = ""
     constraints: tuple[Constraint, ...] = ()
     preset: str | None = None
+    #: The boundary quantities the spline form meets; what it does not is in ``message``.
+    boundary_met: tuple[str, ...] = ("velocity", "acceleration")
 
     def to_dict(self) -> dict[str, Any]:
         """The result as JSON-ready data (radians and seconds), the ``result.json`` schema."""
@@ -118,6 +122,7 @@ class PlanResult:
             "optimizer_wall_time": self.wall_time,
             "feasible": self.feasible,
             "message": self.message,
+            "boundary_met": list(self.boundary_met),
             "history": {
                 "evaluations": [int(x) for x in self.history.evaluations],
                 "best": floats(self.history.best),
@@ -154,4 +159,6 @@ class PlanResult:
             vals = ", ".join(f"{x:.3f}" for x in ratio)
             lines.append(f"peak/limit {key:<12}: {vals}")
         lines.append(f"{self.evaluations} evaluations in {self.wall_time:.2f} s")
+        if "acceleration" not in self.boundary_met:
+            lines.append(f"note: {unmet_boundary(self.spline, self.trajectory)}")
         return "\n".join(lines)

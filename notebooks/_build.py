@@ -222,10 +222,18 @@ CUBIC_VS_QUINTIC: list[Cell] = [
 
 A clamped B-spline of degree $p$ with simple knots at the via points is $C^{{p-1}}$: a cubic
 has continuous acceleration but a piecewise-constant jerk that jumps at every via point; a
-quintic has continuous jerk (and snap). The boundary conditions differ too (Eq. 9): a cubic
-has room for the start and end velocities only, a quintic for velocities and accelerations,
-so only the quintic starts and stops with zero acceleration. This notebook plans the QH165
-case with both and measures what the extra smoothness costs in time.
+quintic has continuous jerk (and snap). The boundary conditions differ too (Eq. 9): with
+knots at the via points only, a cubic has room for the start and end velocities alone, a
+quintic for velocities and accelerations. hstraj therefore has two cubics:
+
+- `cubic-paper`, the paper's: knots at the via points only, so it starts and stops with
+  whatever acceleration comes out (a step from rest: an unbounded jerk);
+- `cubic`, the default: one extra knot in the middle of the first and of the last interval
+  (Biagiotti and Melchiorri, Sec. 4.4.3), so that it meets the end velocities *and*
+  accelerations of the case, while the optimizer still chooses the same via-point intervals.
+
+This notebook plans the QH165 case with the three forms and measures what the smoothness
+costs in time.
 
 {BUDGET_NOTE}
 """),
@@ -235,23 +243,27 @@ case = hstraj.load_case(hstraj.bundled_case_path())
 robot = hstraj.load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
                           base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
 results = {spline: hstraj.plan(case, spline=spline, seed=1, max_evals=BUDGET, robot=robot)
-           for spline in ("cubic", "quintic")}
+           for spline in ("cubic-paper", "cubic", "quintic")}
 for result in results.values():
     print(result.summary(), end="\\n\\n")
 '''),
     md("""
 ## Total times
 
-The paper finds the quintic "slightly longer". The case file holds the best total times
-known for this case (many-start local search), to tell how close the optimizer came.
+The paper finds the quintic "slightly longer" than its cubic. The case file holds the best
+total times known for the paper's cubic and the quintic (many-start local search), to tell
+how close the optimizer came; the end-knot cubic has no such reference yet.
 """),
     code('''
+best_known = {"cubic-paper": case.reference["cubic_total_time"],
+              "quintic": case.reference["quintic_total_time"]}
 for spline, result in results.items():
-    best_known = case.reference[f"{spline}_total_time"]
-    print(f"{spline:>8}: T = {result.total_time:.4f} s (best known {best_known:.4f} s), "
-          f"intervals {result.intervals}")
-cost = results["quintic"].total_time / results["cubic"].total_time - 1
-print(f"the quintic takes {100 * cost:.1f} % longer")
+    known = best_known.get(spline)
+    ref = f"best known {known:.4f} s" if known else "no reference"
+    print(f"{spline:>11}: T = {result.total_time:.4f} s ({ref}), intervals {result.intervals}")
+for spline in ("cubic-paper", "cubic"):
+    cost = results["quintic"].total_time / results[spline].total_time - 1
+    print(f"the quintic takes {100 * cost:.1f} % longer than {spline}")
 ''', "times"),
     code('''
 from hstraj.viz.plotting import plot_comparison
@@ -276,9 +288,9 @@ def jump(traj: hstraj.Trajectory, order: int) -> np.ndarray:
 for spline, result in results.items():
     traj = result.trajectory
     ends = np.degrees(np.abs(traj(np.array([0.0, traj.duration]), 2)).max(axis=1))
-    print(f"{spline:>8} acceleration jumps:           {jump(traj, 2)} deg/s^2")
-    print(f"{spline:>8} jerk jumps:                   {jump(traj, 3)} deg/s^3")
-    print(f"{spline:>8} |acceleration| at start, end: {ends} deg/s^2")
+    print(f"{spline:>11} acceleration jumps:           {jump(traj, 2)} deg/s^2")
+    print(f"{spline:>11} jerk jumps:                   {jump(traj, 3)} deg/s^3")
+    print(f"{spline:>11} |acceleration| at start, end: {ends} deg/s^2")
 ''', "continuity"),
     md("""
 ## Which limits bind
@@ -287,23 +299,25 @@ Peak over limit for every joint (rows: velocity, acceleration, jerk). The constr
 are the ones that set $T$.
 """),
     code('''
-print(" " * 22 + "".join(f"{name:>9}" for name in case.robot.joint_names))
+print(" " * 25 + "".join(f"{name:>9}" for name in case.robot.joint_names))
 for spline, result in results.items():
     for key, ratio in result.peak_ratio.items():
-        print(f"{spline:>8} {key:<13}" + "".join(f"{r:9.3f}" for r in ratio))
+        print(f"{spline:>11} {key:<13}" + "".join(f"{r:9.3f}" for r in ratio))
 '''),
     md("""
-## What each degree costs and buys
+## What each form costs and buys
 
-- The **cubic** is faster here: it is free to start and stop with a non-zero
-  acceleration, and its jerk, constant on each segment, may sit at its limit over a whole
-  segment and change sign at once at a via point. The price is a jerk step at every via
-  point and an acceleration step (an unbounded jerk) at both ends, which excite vibrations
-  in a real arm.
-- The **quintic** pays some extra total time for a jerk that is continuous through every
-  via point and an acceleration that starts and ends at zero, so the jerk stays bounded
-  even at the two ends (Figures 6 and 7 of the paper): the smoother motion the paper
-  recommends.
+- The paper's **cubic** (`cubic-paper`) is the fastest here: it is free to start and stop
+  with a non-zero acceleration, and its jerk, constant on each segment, may sit at its
+  limit over a whole segment and change sign at once at a via point. The price is a jerk
+  step at every via point and an acceleration step (an unbounded jerk) at both ends, which
+  excite vibrations in a real arm: its plan breaks the case's stated boundary.
+- The default **cubic** meets the boundary (zero velocity and acceleration at both ends)
+  with its two extra knots, and pays for it in total time; its jerk still steps at the
+  knots.
+- The **quintic** pays some more for a jerk that is continuous through every via point
+  and an acceleration that starts and ends at zero, so the jerk stays bounded even at the
+  two ends (Figures 6 and 7 of the paper): the smoother motion the paper recommends.
 """),
 ]
 

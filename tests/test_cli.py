@@ -129,6 +129,7 @@ def test_cli_method_list_matches_the_planner() -> None:
 
     assert cli.METHODS == planner.METHODS
     assert cli.DEFAULT_METHOD == planner.DEFAULT_METHOD
+    assert set(cli.SPLINES) == set(planner.SPLINES)
 
 
 def test_result_json_rebuilds_the_trajectory_with_scipy_alone(planned: tuple[Path, dict]) -> None:

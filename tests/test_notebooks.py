@@ -190,24 +190,27 @@ def test_cubic_is_faster_and_quintic_jerk_is_continuous(
     executed: Callable[[str], Executed],
 ) -> None:
     ran = executed("02_cubic_vs_quintic.ipynb")
-    times = dict(re.findall(r"(cubic|quintic): T = ([0-9.]+) s", ran.stdout("times")))
+    times = dict(re.findall(r"(cubic-paper|cubic|quintic): T = ([0-9.]+) s",
+                            ran.stdout("times")))
     reference = load_case(bundled_case_path()).reference
-    cubic, quintic = float(times["cubic"]), float(times["quintic"])
-    assert reference["cubic_total_time"] * (1 - 1e-6) <= cubic
+    paper, cubic, quintic = (float(times[k]) for k in ("cubic-paper", "cubic", "quintic"))
+    assert reference["cubic_total_time"] * (1 - 1e-6) <= paper
     assert reference["quintic_total_time"] * (1 - 1e-6) <= quintic
-    assert cubic < quintic
+    assert paper < cubic and paper < quintic
     lines = {
         tuple(line.split(":")[0].split()): _array(line)
         for line in ran.stdout("continuity").splitlines()
         if "[" in line
     }
-    # C2 cubic: acceleration continuous, jerk jumps; C4 quintic: both continuous
-    assert max(lines["cubic", "acceleration", "jumps"]) < 1e-3
-    assert max(lines["cubic", "jerk", "jumps"]) > 1.0
+    # C2 cubics: acceleration continuous, jerk jumps; C4 quintic: both continuous
+    for form in ("cubic-paper", "cubic"):
+        assert max(lines[form, "acceleration", "jumps"]) < 1e-3
+        assert max(lines[form, "jerk", "jumps"]) > 1.0
     assert max(lines["quintic", "acceleration", "jumps"]) < 1e-3
     assert max(lines["quintic", "jerk", "jumps"]) < 1e-3
-    # rest to rest: only the quintic's boundary conditions hold the end accelerations at 0
-    assert max(lines["cubic", "|acceleration|", "at", "start,", "end"]) > 1.0
+    # rest to rest: the paper's cubic cannot hold the end accelerations at 0; the others do
+    assert max(lines["cubic-paper", "|acceleration|", "at", "start,", "end"]) > 1.0
+    assert max(lines["cubic", "|acceleration|", "at", "start,", "end"]) < 1e-6
     assert max(lines["quintic", "|acceleration|", "at", "start,", "end"]) < 1e-6
 
 

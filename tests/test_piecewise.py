@@ -40,12 +40,14 @@ def scipy_interp(q: np.ndarray, dt: np.ndarray, p: int, boundary: Boundary) -> B
     return make_interp_spline(t, q, k=p, t=knots, bc_type=bc)
 
 
-def _case(rng: np.random.Generator, n_via: int, n_joints: int, moving: bool):
+def _case(rng: np.random.Generator, n_via: int, n_joints: int, moving: bool, p: int = 5):
     q = np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n_joints)), axis=0)
     dt = rng.uniform(0.1, 3.0, n_via - 1)
     if moving:
         b = Boundary(rng.normal(size=n_joints), rng.normal(size=n_joints),
                      rng.normal(size=n_joints), rng.normal(size=n_joints))
+        if p == 3:  # the paper's cubic meets the velocities only (accelerations refused)
+            b = Boundary(b.start_velocity, b.end_velocity)
     else:
         b = Boundary.rest(n_joints)
     return q, dt, b
@@ -55,7 +57,7 @@ def _case(rng: np.random.Generator, n_via: int, n_joints: int, moving: bool):
 @pytest.mark.parametrize(("n_via", "n_joints", "moving"),
                          [(2, 1, False), (3, 2, True), (8, 6, False), (60, 3, True)])
 def test_form_is_the_interpolating_spline(rng, p, n_via, n_joints, moving):
-    q, dt, b = _case(rng, n_via, n_joints, moving)
+    q, dt, b = _case(rng, n_via, n_joints, moving, p)
     spline = interpolate(q, dt, p, b)
     assert spline.degree == p and spline.n_segments == n_via - 1
     assert spline.rest_to_rest is (not moving)
@@ -78,7 +80,7 @@ def test_form_is_the_interpolating_spline(rng, p, n_via, n_joints, moving):
 @pytest.mark.parametrize("p", [3, 5])
 def test_peaks_are_the_evaluators_bit_for_bit(rng, p):
     for moving in (False, True):
-        q, dt, b = _case(rng, 12, 4, moving)
+        q, dt, b = _case(rng, 12, 4, moving, p)
         a = interpolate(q, dt, p, b).peaks()
         e = PeakEvaluator(q, p, b).peaks(dt)
         for key in PEAK_KEYS:
@@ -89,7 +91,7 @@ def test_peaks_are_the_evaluators_bit_for_bit(rng, p):
 @pytest.mark.parametrize("p", [3, 5])
 @pytest.mark.parametrize("moving", [False, True])
 def test_bspline_form_matches_scipy_and_the_collocation_solve(rng, p, moving):
-    q, dt, b = _case(rng, 9, 3, moving)
+    q, dt, b = _case(rng, 9, 3, moving, p)
     spline = interpolate(q, dt, p, b)
     form = spline.to_bspline()
     assert form.degree == p

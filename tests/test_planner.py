@@ -24,18 +24,22 @@ def _independent_peaks(result) -> np.ndarray:
     """Peaks of scipy's clamped spline through the result's via points, densely sampled."""
     t, q, k = result.via_times, result.joint_via_points, 5 if result.spline == "quintic" else 3
     z = np.zeros(q.shape[1])
-    bc = ([(1, z)], [(1, z)]) if k == 3 else ([(1, z), (2, z)], [(1, z), (2, z)])
-    knots = np.concatenate([[t[0]] * (k + 1), t[1:-1], [t[-1]] * (k + 1)])
+    both = ([(1, z), (2, z)], [(1, z), (2, z)])
+    bc = ([(1, z)], [(1, z)]) if result.spline == "cubic-paper" else both
+    inner = list(t[1:-1])
+    if result.spline == "cubic":  # the extra knots: middle of the first and last intervals
+        inner = [0.5 * (t[0] + t[1]), *inner, 0.5 * (t[-2] + t[-1])]
+    knots = np.concatenate([[t[0]] * (k + 1), inner, [t[-1]] * (k + 1)])
     spl = make_interp_spline(t, q, k=k, t=knots, bc_type=bc)
     ts = np.linspace(0.0, t[-1], 40001)
     return np.array([np.abs(spl(ts, nu)).max(axis=0) for nu in (1, 2, 3)])
 
 
-@pytest.mark.parametrize("spline", ["quintic", "cubic"])
-def test_default_plan_of_the_case(qh165, spline: str) -> None:
+@pytest.mark.parametrize(("spline", "key"), [("quintic", "quintic"), ("cubic-paper", "cubic")])
+def test_default_plan_of_the_case(qh165, spline: str, key: str) -> None:
     case, robot = qh165
     result = plan(case, spline=spline, seed=3, robot=robot, max_evals=3000)
-    ref = case.reference[f"{spline}_total_time"]
+    ref = case.reference[f"{key}_total_time"]
     assert result.feasible
     # Never faster than the best known optimum (up to its 6 printed digits), and close to it.
     assert ref * (1 - 1e-5) <= result.total_time <= ref * 1.01
@@ -220,3 +224,47 @@ def test_a_short_limit_vector_is_named_by_the_robots_joint_count(tmp_path) -> No
     raw["limits"]["acceleration"] = raw["limits"]["jerk"]
     with pytest.raises(CaseError, match="boundary.*end_velocity: 7"):
         case_from_dict(raw)
+
+
+def test_default_cubic_meets_the_stated_boundary(qh165) -> None:
+    # issue 12 item 1: the case states zero velocity and acceleration at both ends; the
+    # default cubic meets both (two extra knots), the paper's cubic the velocities only,
+    # and says so.
+    case, robot = qh165
+    cubic = plan(case, spline="cubic", seed=3, robot=robot, max_evals=3000)
+    paper = plan(case, spline="cubic-paper", seed=3, robot=robot, max_evals=3000)
+    for result in (cubic, paper):
+        assert result.feasible and result.trajectory.degree == 3
+        got = result.trajectory(result.via_times)
+        np.testing.assert_allclose(got, result.joint_via_points, atol=1e-9)
+        ends = np.array([0.0, result.total_time])
+        np.testing.assert_allclose(result.trajectory(ends, 1), 0.0, atol=1e-9)
+    np.testing.assert_allclose(cubic.trajectory(np.array([0.0, cubic.total_time]), 2), 0.0,
+                               atol=1e-9)
+    assert np.abs(paper.trajectory(np.array([0.0, paper.total_time]), 2)).max() > 0.5
+    assert cubic.boundary_met == ("velocity", "acceleration") and "meets" not in cubic.message
+    assert paper.boundary_met == ("velocity",)
+    assert "cubic-paper meets the boundary velocities only" in paper.message
+    assert "note: cubic-paper meets the boundary velocities only" in paper.summary()
+    assert paper.to_dict()["boundary_met"] == ["velocity"]
+    # within every limit by an independent dense check, jerk included: no step at the ends
+    peaks = _independent_peaks(cubic)
+    lim = cubic.limits
+    for row, limit in zip(peaks, (lim.velocity, lim.acceleration, lim.jerk), strict=True):
+        assert np.all(row <= limit * (1 + 1e-9))
+    # the same via-point intervals are what the optimizer chose (one per interval)
+    assert cubic.intervals.shape == paper.intervals.shape == (case.n_via - 1,)
+    np.testing.assert_allclose(np.diff(cubic.via_times), cubic.intervals, rtol=1e-12)
+
+
+def test_a_boundary_the_form_cannot_meet_is_refused() -> None:
+    q = np.array([[0.0, 0.0], [0.5, -0.2], [1.0, 0.3]])
+    lim = Limits([1.0, 1.0], [2.0, 2.0], [5.0, 5.0])
+    accelerating = Boundary(np.zeros(2), np.zeros(2), np.array([0.2, 0.0]), np.zeros(2))
+    with pytest.raises(hstraj.HstrajError, match="cannot meet non-zero boundary accel"):
+        plan_joints(q, lim, spline="cubic-paper", boundary=accelerating, max_evals=200)
+    # the default cubic meets it (penalty mode: time scaling would change the acceleration)
+    result = plan_joints(q, lim, spline="cubic", boundary=accelerating, method="nhs", seed=1,
+                         max_evals=2000)
+    assert result.limit_mode == "penalty" and result.feasible
+    np.testing.assert_allclose(result.trajectory([0.0], 2)[0], [0.2, 0.0], atol=1e-9)

@@ -150,6 +150,8 @@ def test_interpolation_and_boundary_conditions(rng, p):
     q = smooth_path(rng, 9, n)
     dt = rng.uniform(0.3, 1.5, 8)
     bnd = Boundary(rng.normal(size=n), rng.normal(size=n), rng.normal(size=n), rng.normal(size=n))
+    if p == 3:  # the paper's cubic meets the velocities only (accelerations are refused)
+        bnd = Boundary(bnd.start_velocity, bnd.end_velocity)
     spl = interpolate_bspline(q, dt, p, bnd)
     t = spl.via_times
     np.testing.assert_allclose(spl(t), q, rtol=0, atol=1e-9)  # Eq. (8)
@@ -439,9 +441,13 @@ def test_time_scale_batch_and_refusals(rng):
         time_scale(ev_moving.peaks(dts[0]), limits)
     with pytest.raises(SplineError, match="boundary"):
         time_scale(ev_moving.peaks_batch(dts), limits)
-    # a cubic ignores boundary accelerations: zero velocities still scale
+    # the paper's cubic cannot meet boundary accelerations: refused, not ignored; the
+    # end-knot cubic meets them, and is then not at rest (time scaling would change them)
     accelerating = Boundary([0.0, 0.0], [0.0, 0.0], [1.0, 1.0], [1.0, 1.0])
-    assert PeakEvaluator(q, 3, accelerating).rest_to_rest
+    with pytest.raises(SplineError, match="cannot meet"):
+        PeakEvaluator(q, 3, accelerating)
+    assert not PeakEvaluator(q, 3, accelerating, extra_knots=True).rest_to_rest
+    assert PeakEvaluator(q, 3, Boundary([0.0, 0.0], [0.0, 0.0])).rest_to_rest
 
 
 def test_ratios_shapes():

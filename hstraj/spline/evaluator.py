@@ -7,10 +7,13 @@ temporaries stay cache-sized.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import SplineError
+from hstraj.spline.endknots import EndKnotCubic
 from hstraj.spline.hermite import (
     _boundary_arrays,
     _check_degree,
@@ -34,21 +37,37 @@ class PeakEvaluator:
     Args:
         q_via: joint via points (n_via, n_joints) [rad], n_via >= 2.
         degree: 3 (cubic) or 5 (quintic).
-        boundary: start/end velocity (and acceleration for quintic); None is rest to rest.
+        boundary: start/end velocity and acceleration; None is rest to rest. The paper's
+            cubic meets the velocities only and refuses non-zero accelerations.
+        extra_knots: for a cubic, the form with one extra knot in the first and one in the
+            last interval, which meets the end accelerations too
+            (:mod:`hstraj.spline.endknots`); per-segment peaks are then per via interval.
 
     Raises:
         SplineError: bad shapes, non-finite values, unsupported degree.
     """
 
     def __init__(
-        self, q_via: ArrayLike, degree: int = 5, boundary: Boundary | None = None
+        self,
+        q_via: ArrayLike,
+        degree: int = 5,
+        boundary: Boundary | None = None,
+        *,
+        extra_knots: bool = False,
     ) -> None:
         self.degree = _check_degree(degree)
         self.q_via = _check_q_via(q_via)
         self.q_via.setflags(write=False)
-        v0, v1, a0, a1, rest = _boundary_arrays(boundary, self.q_via.shape[1], self.degree)
+        self.extra_knots = bool(extra_knots) and self.degree == 3
+        v0, v1, a0, a1, rest = _boundary_arrays(
+            boundary, self.q_via.shape[1], self.degree, self.extra_knots
+        )
         self.rest_to_rest = rest
-        self._hermite = _Hermite(self.q_via, self.degree, v0, v1, a0, a1)
+        self._hermite: _Hermite | EndKnotCubic
+        if self.extra_knots:
+            self._hermite = EndKnotCubic(self.q_via, v0, v1, a0, a1)
+        else:
+            self._hermite = _Hermite(self.q_via, self.degree, v0, v1, a0, a1)
         self._via_min = np.min(self.q_via, axis=0)
         self._via_max = np.max(self.q_via, axis=0)
         # Candidates per chunk: temporaries stay cache-sized for long paths or big batches.
@@ -65,12 +84,12 @@ class PeakEvaluator:
         return self._hermite.n
 
     def _evaluate(
-        self, dt: FloatArray, batched: bool, per_segment: bool = False
+        self, dt: FloatArray, batched: bool, per_segment: bool = False, per_piece: bool = False
     ) -> FloatArray | tuple[FloatArray, ...]:
         # Divisions by zero and overflow are expected (roots that do not exist go to NaN or
         # inf and are clipped away; overflowing peaks are caught below).
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            return self._evaluate_quietly(dt, batched, per_segment)
+            return self._evaluate_quietly(dt, batched, per_segment, per_piece)
 
     def _ends(self, bsz: int) -> tuple[FloatArray, FloatArray]:
         """Position minimum and maximum over the via points, (n * B,) (joint-major) [rad].
@@ -82,25 +101,21 @@ class PeakEvaluator:
         return np.repeat(self._via_min, bsz), np.repeat(self._via_max, bsz)
 
     def _evaluate_quietly(
-        self, dt: FloatArray, batched: bool, per_segment: bool
+        self, dt: FloatArray, batched: bool, per_segment: bool, per_piece: bool
     ) -> FloatArray | tuple[FloatArray, ...]:
         out: FloatArray | tuple[FloatArray, ...]
         if dt.shape[0] <= self._chunk:
-            cp = self._hermite.coefficients(dt, batched)
-            out = _peaks_from_coefficients(cp, dt, per_segment, self._ends(dt.shape[0]))
+            out = self._peaks_of(dt, batched, per_segment, per_piece)
         else:
             parts = []
             for start in range(0, dt.shape[0], self._chunk):
                 part = dt[start : start + self._chunk]
                 try:
-                    cp = self._hermite.coefficients(part, batched)
+                    parts.append(self._peaks_of(part, batched, per_segment, per_piece))
                 except SplineError as exc:
                     if batched:  # re-raise with row numbers of the whole batch
                         self._hermite.coefficients(dt, batched)
                     raise exc
-                parts.append(
-                    _peaks_from_coefficients(cp, part, per_segment, self._ends(part.shape[0]))
-                )
             if per_segment:
                 out = tuple(np.concatenate(p, axis=1) for p in zip(*parts, strict=True))
             else:
@@ -108,15 +123,33 @@ class PeakEvaluator:
         _finite_or_raise(out, batched)
         return out
 
+    def pieces(self, dt: ArrayLike) -> FloatArray:
+        """Durations of the polynomial pieces of a batch (B, K) [s].
+
+        ``dt`` itself (K = n_via - 1), except for the end-knot cubic, whose first and last
+        intervals are two pieces each (K = n_via + 1, :mod:`hstraj.spline.endknots`).
+        """
+        arr = _check_dt(dt, self._hermite.m, batched=True)
+        if isinstance(self._hermite, EndKnotCubic):
+            return self._hermite.pieces(arr)
+        return arr
+
+    def per_interval(self, per_piece: FloatArray) -> FloatArray:
+        """Maxima over each via interval's pieces, along the last axis: (..., K) -> (..., m)."""
+        if isinstance(self._hermite, EndKnotCubic):
+            return self._hermite.per_interval(per_piece)
+        return per_piece
+
     def coefficients(self, dt: ArrayLike) -> FloatArray:
-        """Normalized segment coefficients of a batch, for evaluating the spline anywhere.
+        """Normalized piece coefficients of a batch, for evaluating the spline anywhere.
 
         Args:
             dt: interval durations (B, n_via - 1) [s].
 
         Returns:
-            (p + 1, n_joints, B, n_via - 1): ``q_j(t_i + u dt_i) = sum_k c[k, j, b, i] u^k``
-            for u in [0, 1] [rad].
+            (p + 1, n_joints, B, K): ``q_j(x_i + u h_i) = sum_k c[k, j, b, i] u^k`` for u in
+            [0, 1] [rad], on the pieces of `pieces` (the intervals, but for the end-knot
+            cubic).
 
         Raises:
             SplineError: bad dt, or ill-conditioned rows.
@@ -124,6 +157,21 @@ class PeakEvaluator:
         arr = _check_dt(dt, self._hermite.m, batched=True)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return self._hermite.coefficients(arr, True)
+
+    def _peaks_of(
+        self, dt: FloatArray, batched: bool, per_segment: bool, per_piece: bool = False
+    ) -> FloatArray | tuple[FloatArray, ...]:
+        """Peaks of one chunk (call with numpy warnings off), as `_peaks_from_coefficients`."""
+        cp = self._hermite.coefficients(dt, batched)
+        if not isinstance(self._hermite, EndKnotCubic):
+            return _peaks_from_coefficients(cp, dt, per_segment, self._ends(dt.shape[0]))
+        out = _peaks_from_coefficients(
+            cp, self._hermite.pieces(dt), per_segment, self._ends(dt.shape[0])
+        )
+        if not per_segment or per_piece:
+            return out
+        # (n, B, K) maxima per piece -> per via interval, the shape the optimizers expect
+        return (*out[:2], *(self._hermite.per_interval(a) for a in out[2:]))
 
     def peaks(self, dt: ArrayLike) -> Peaks:
         """Exact peaks of the spline with intervals ``dt``.
@@ -140,18 +188,25 @@ class PeakEvaluator:
         arr = _check_dt(dt, self._hermite.m, batched=False)
         # One candidate is never chunked: the body of _evaluate, without its dispatch.
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            cp = self._hermite.coefficients(arr, False)
-            out = _peaks_from_coefficients(cp, arr, False, (self._via_min, self._via_max))
+            if self.extra_knots:
+                out = cast(FloatArray, self._peaks_of(arr, False, False))
+            else:
+                cp = self._hermite.coefficients(arr, False)
+                out = _peaks_from_coefficients(cp, arr, False, (self._via_min, self._via_max))
         _finite_or_raise(out, False)
         return Peaks._trusted(out[:, :, 0], self.rest_to_rest)
 
-    def peaks_batch(self, dt: ArrayLike, *, per_segment: bool = False) -> PeakBatch:
+    def peaks_batch(
+        self, dt: ArrayLike, *, per_segment: bool = False, per_piece: bool = False
+    ) -> PeakBatch:
         """Exact peaks of a batch of candidates.
 
         Args:
             dt: interval durations (B, n_via - 1) [s], each finite and > 0.
             per_segment: give velocity, acceleration and jerk maxima per segment,
                 (B, n_via - 1, n_joints), instead of over the whole trajectory.
+            per_piece: with ``per_segment``, per polynomial piece (B, K, n_joints) (see
+                `pieces`; the same as per segment but for the end-knot cubic).
 
         Returns:
             :class:`PeakBatch`: dict with keys position_min, position_max, velocity,
@@ -162,7 +217,7 @@ class PeakEvaluator:
             SplineError: bad dt, or ill-conditioned rows (their indices are in the message).
         """
         arr = _check_dt(dt, self._hermite.m, batched=True)
-        out = self._evaluate(arr, batched=True, per_segment=per_segment)
+        out = self._evaluate(arr, batched=True, per_segment=per_segment, per_piece=per_piece)
         order = (1, 2, 0) if per_segment else (1, 0)  # (n, B[, m]) -> (B[, m], n)
         arrays = {key: np.ascontiguousarray(out[i].T) for i, key in enumerate(PEAK_KEYS[:2])}
         for i, key in enumerate(PEAK_KEYS[2:], start=2):

@@ -143,24 +143,38 @@ HONOURED_BOUNDARY: dict[int, frozenset[str]] = {
 }
 
 
-def honoured_boundary(degree: int) -> frozenset[str]:
-    """The boundary quantities ("velocity", "acceleration") a spline form honours."""
+def honoured_boundary(degree: int, extra_knots: bool = False) -> frozenset[str]:
+    """The boundary quantities ("velocity", "acceleration") a spline form honours.
+
+    The cubic with extra knots in its first and last intervals (:mod:`hstraj.spline.endknots`,
+    ``spline="cubic"``) honours both, like the quintic; the paper's cubic the velocities.
+    """
     _check_degree(degree)
+    if extra_knots and degree == 3:
+        return HONOURED_BOUNDARY[5]
     return HONOURED_BOUNDARY[degree]
 
 
-def boundary_is_rest(boundary: Boundary | None, degree: int) -> bool:
+def boundary_is_rest(
+    boundary: Boundary | None, degree: int, extra_knots: bool = False
+) -> bool:
     """Whether the spline starts and ends at rest: zero in every quantity its form honours.
 
-    A cubic with zero end velocities is at rest whatever end accelerations the boundary
-    states, since it cannot impose them (time scaling then stays exact).
+    The paper's cubic with zero end velocities is at rest (it refuses non-zero end
+    accelerations, see `_boundary_arrays`).
     """
-    return boundary is None or boundary.is_rest_for(honoured_boundary(degree))
+    return boundary is None or boundary.is_rest_for(honoured_boundary(degree, extra_knots))
 
 
 def _boundary_arrays(
-    boundary: Boundary | None, n_joints: int, degree: int
+    boundary: Boundary | None, n_joints: int, degree: int, extra_knots: bool = False
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, bool]:
+    """End velocities and accelerations (n,) each, and whether they are all zero (rest).
+
+    The quintic and the end-knot cubic (``extra_knots``) honour all four; the paper's cubic
+    (knots at the via points only, Eq. 9) the velocities alone, so a boundary that states
+    non-zero accelerations for it is refused rather than dropped.
+    """
     if boundary is None:
         boundary = Boundary.rest(n_joints)
     if not isinstance(boundary, Boundary):
@@ -170,11 +184,17 @@ def _boundary_arrays(
             f"boundary is for {boundary.n_joints} joints but q_via has {n_joints} joints"
         )
     v0, v1 = boundary.start_velocity, boundary.end_velocity
-    if "acceleration" in honoured_boundary(degree):
+    if "acceleration" in honoured_boundary(degree, extra_knots):
         a0, a1 = boundary.start_acceleration, boundary.end_acceleration
-    else:  # Eq. (9): the cubic uses the boundary velocities only
+    else:  # Eq. (9): the paper's cubic meets the boundary velocities only
+        if np.any(boundary.start_acceleration) or np.any(boundary.end_acceleration):
+            raise SplineError(
+                "the paper's cubic form (knots at the via points only) cannot meet non-zero "
+                "boundary accelerations; use the default cubic (two extra knots, "
+                "extra_knots=True / spline='cubic') or the quintic"
+            )
         a0 = a1 = np.zeros(n_joints)
-    return v0, v1, a0, a1, boundary_is_rest(boundary, degree)
+    return v0, v1, a0, a1, boundary_is_rest(boundary, degree, extra_knots)
 
 
 

@@ -27,6 +27,7 @@ from scipy.interpolate import PPoly
 
 from hstraj.errors import SplineError
 from hstraj.spline.bspline import JointSpline
+from hstraj.spline.endknots import EndKnotCubic
 from hstraj.spline.hermite import (
     _boundary_arrays,
     _check_degree,
@@ -307,6 +308,8 @@ def interpolate(
     dt: ArrayLike,
     degree: int = 5,
     boundary: Boundary | None = None,
+    *,
+    extra_knots: bool = False,
 ) -> PiecewisePolynomial:
     """The spline of degree 3 or 5 through every via point, in Hermite form (Eq. 6-9).
 
@@ -321,11 +324,15 @@ def interpolate(
             ``t_i = sum(dt[:i])`` (``numpy.cumsum``).
         degree: 3 (cubic: C2, boundary velocities) or 5 (quintic: C4, boundary velocities and
             accelerations).
-        boundary: start/end velocity (and acceleration); None is rest to rest. A cubic uses
-            the velocities only.
+        boundary: start/end velocity and acceleration; None is rest to rest. The paper's
+            cubic meets the velocities only (non-zero accelerations are refused).
+        extra_knots: for a cubic, one extra knot at the middle of the first and of the last
+            interval (thirds for a single interval), so that it meets the end accelerations
+            too (:mod:`hstraj.spline.endknots`).
 
     Returns:
-        :class:`PiecewisePolynomial` with one segment per interval.
+        :class:`PiecewisePolynomial` with one segment per interval (``n_via + 1`` segments,
+        ``via_index`` skipping the extra knots, with ``extra_knots``).
 
     Raises:
         SplineError: bad shapes or values, or intervals so disparate that the quintic system
@@ -334,13 +341,22 @@ def interpolate(
     p = _check_degree(degree)
     q = _check_q_via(q_via)
     h = _check_dt(dt, q.shape[0] - 1, batched=False)
-    v0, v1, a0, a1, rest = _boundary_arrays(boundary, q.shape[1], p)
+    extra = bool(extra_knots) and p == 3
+    v0, v1, a0, a1, rest = _boundary_arrays(boundary, q.shape[1], p, extra)
+    via_index = None
+    pieces = h[0]
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        cp = _Hermite(q, p, v0, v1, a0, a1).coefficients(h, batched=False)  # (p+1, n, 1, m)
-    ends_at_rest = not np.any(v1) and (p == 3 or not np.any(a1))
+        if extra:
+            solver = EndKnotCubic(q, v0, v1, a0, a1)
+            cp = solver.coefficients(h, batched=False)  # (4, n, 1, m + 2)
+            pieces, via_index = solver.pieces(h)[0], solver.via_index
+        else:
+            cp = _Hermite(q, p, v0, v1, a0, a1).coefficients(h, batched=False)  # (p+1, n, 1, m)
+    ends_at_rest = not np.any(v1) and ((p == 3 and not extra) or not np.any(a1))
     return PiecewisePolynomial(
-        h[0],
+        pieces,
         cp[:, :, 0, :].transpose(0, 2, 1),
+        via_index=via_index,
         via_points=q,
         rest_to_rest=rest,
         ends_at_rest=ends_at_rest,

@@ -25,8 +25,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import PlanningError, SplineError
+from hstraj.spline.endknots import piece_intervals
 from hstraj.spline.evaluator import PeakEvaluator
-from hstraj.spline.hermite import boundary_is_rest
 from hstraj.timing.constraints import RATIO_TOL, Constraint, SegmentBatch, VelocityLimit, root
 from hstraj.timing.limits import Boundary, Limits
 
@@ -86,6 +86,9 @@ class TimingProblem:
         upper: upper bound of each interval (m,) [s], or None for the default (see
             `default_upper_bounds`).
         joint_names: names of the joints (default joint_1 ... joint_n), for the results.
+        extra_knots: for a cubic, the form with an extra knot in the first and in the last
+            interval, which meets the boundary accelerations (`hstraj.spline.endknots`);
+            False is the paper's cubic (knots at the via points only).
 
     Attributes:
         constraint_list: the constraints, in the order given (a tuple).
@@ -107,6 +110,7 @@ class TimingProblem:
         min_interval: float = 1e-3,
         upper: ArrayLike | None = None,
         joint_names: Sequence[str] | None = None,
+        extra_knots: bool = False,
     ) -> None:
         self.q_via = np.asarray(q_via, dtype=float)
         if self.q_via.ndim != 2 or self.q_via.shape[0] < 2:
@@ -124,8 +128,10 @@ class TimingProblem:
         self.joint_names = names
         if limit_mode not in LIMIT_MODES:
             raise PlanningError(f"limit_mode must be one of {LIMIT_MODES}, got {limit_mode!r}")
-        # Rest is judged by what the spline form honours (a cubic ignores end accelerations).
-        self.rest_to_rest = boundary_is_rest(boundary, degree)
+        # Rest is judged by what the spline form honours (the paper's cubic: the end
+        # velocities; it refuses non-zero end accelerations).
+        self.evaluator = PeakEvaluator(self.q_via, degree, boundary, extra_knots=extra_knots)
+        self.rest_to_rest = self.evaluator.rest_to_rest
         if not self.rest_to_rest and limit_mode == "scaled":
             raise PlanningError(
                 "limit_mode='scaled' needs rest-to-rest boundaries (time scaling would change "
@@ -136,7 +142,8 @@ class TimingProblem:
         self.degree = degree
         self.boundary = boundary
         self.limit_mode = limit_mode
-        self.evaluator = PeakEvaluator(self.q_via, degree, boundary)
+        self.extra_knots = self.evaluator.extra_knots
+        self._n_pieces = self.q_via.shape[0] + 1 if self.extra_knots else self.q_via.shape[0] - 1
         self.n_vars = self.q_via.shape[0] - 1
         # Time-scalable constraints set s*; scale-invariant ones (degree 0) are checked apart.
         self._scalable = [c for c in self.constraint_list if c.homogeneous_degree != 0]
@@ -207,10 +214,10 @@ class TimingProblem:
         infinite peaks, so it ranks as infeasible instead of ending the whole run.
         """
         try:
-            return dict(self.evaluator.peaks_batch(dt, per_segment=per_segment))
+            return dict(self.evaluator.peaks_batch(dt, per_segment=per_segment, per_piece=True))
         except SplineError:
             pass
-        n, m, bsz = self.n_joints, self.n_vars, dt.shape[0]
+        n, m, bsz = self.n_joints, self._n_pieces, dt.shape[0]
         shape = (bsz, m, n) if per_segment else (bsz, n)
         out = {
             "position_min": np.full((bsz, n), -np.inf),
@@ -220,7 +227,8 @@ class TimingProblem:
             out[key] = np.full(shape, np.inf)
         for b, row in enumerate(dt):
             try:
-                pk = self.evaluator.peaks_batch(row[None, :], per_segment=per_segment)
+                pk = self.evaluator.peaks_batch(row[None, :], per_segment=per_segment,
+                                                per_piece=True)
             except SplineError:
                 continue
             for key, value in pk.items():
@@ -233,7 +241,7 @@ class TimingProblem:
             return self.evaluator.coefficients(dt)
         except SplineError:
             pass
-        out = np.full((self.degree + 1, self.n_joints, dt.shape[0], self.n_vars), np.nan)
+        out = np.full((self.degree + 1, self.n_joints, dt.shape[0], self._n_pieces), np.nan)
         for b, row in enumerate(dt):
             try:
                 out[:, :, b : b + 1] = self.evaluator.coefficients(row[None, :])
@@ -249,8 +257,11 @@ class TimingProblem:
         d = np.atleast_2d(np.asarray(dt, dtype=float))
         if d.ndim != 2 or d.shape[1] != self.n_vars:
             raise PlanningError(f"candidates must have shape (B, {self.n_vars}), got {d.shape}")
+        # The constraints see polynomial pieces: the intervals, or for the end-knot cubic its
+        # m + 2 pieces, whose per-piece results `_assess` folds back onto the intervals.
+        pieces = piece_intervals(d) if self.extra_knots else d
         return SegmentBatch(
-            d, self.degree, self.n_joints,
+            pieces, self.degree, self.n_joints,
             peaks=lambda per_segment: self._peaks(d, per_segment),
             coefficients=lambda: self._coefficients(d),
         )
@@ -272,13 +283,14 @@ class TimingProblem:
         for c in self._scalable:
             k = c.homogeneous_degree
             if k and per_segment:  # closed form, the scaling law: v / s, a / s^2, j / s^3
-                scale = root(c.ratios(seg).max(axis=2), k)  # (tsqp: no top values needed)
+                # (tsqp: no top values needed); the end-knot cubic's pieces -> its intervals
+                scale = root(self.evaluator.per_interval(c.ratios(seg).max(axis=2)), k)
             elif k:
                 top = c.max_ratios(seg).max(axis=1)
                 scale = root(top, k)[:, None]
                 tops.append((k, top))
             else:
-                scale = c.min_scale(seg)
+                scale = self.evaluator.per_interval(c.min_scale(seg))
                 top = c.max_ratios(seg).max(axis=1) if raw else scale.max(axis=1)
                 tops.append((1 if raw else None, top))
                 if not per_segment:

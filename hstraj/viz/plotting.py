@@ -114,7 +114,9 @@ def _dense(traj: Trajectory, per_piece: int = 60) -> tuple[FloatArray, list[Floa
     cubic's jerk at the knots show as vertical steps instead of being smeared.
     """
     duration = traj.duration
-    knots = getattr(traj.spline, "knots", None)
+    # every polynomial piece (the end-knot cubic has pieces inside its first and last
+    # intervals), else the B-spline's knots, else the via times
+    knots = getattr(traj.spline, "breakpoints", getattr(traj.spline, "knots", None))
     breaks = np.asarray(traj.via_times, dtype=float) if knots is None else np.asarray(knots)
     breaks = np.unique(np.clip(np.concatenate([breaks, [0.0, duration]]), 0.0, duration))
     pieces = []
