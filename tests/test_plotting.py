@@ -80,7 +80,8 @@ def test_profiles_layout_limits_and_files(trajs, tmp_path):
         np.testing.assert_allclose(via.get_xdata(), quintic.via_times, atol=1e-12)
         np.testing.assert_allclose(via.get_ydata(), np.degrees(q_via[:, j]), atol=1e-8)
         for row in range(4):
-            xs = sorted(float(ln.get_xdata()[0]) for ln in _lines(axes[row, j], "via"))
+            (via_lines,) = [c for c in axes[row, j].collections if c.get_gid() == "via"]
+            xs = sorted(float(seg[0, 0]) for seg in via_lines.get_segments())
             np.testing.assert_allclose(xs[: len(quintic.via_times)], quintic.via_times)
         # the drawn curve is the trajectory in degrees
         (profile,) = _lines(axes[2, j], "profile")

@@ -52,7 +52,9 @@ LIMIT_STYLE: dict[str, Any] = {
     "linewidth": 1.0,
     "alpha": 0.8,
 }
-VIA_STYLE: dict[str, Any] = {"color": "0.55", "linestyle": ":", "linewidth": 0.8}
+VIA_STYLE: dict[str, Any] = {"colors": "0.55", "linestyles": ":", "linewidths": 0.8}
+# 100 dpi: a 1720 x 900 PNG for six joints; drawing it is most of what `hstraj demo` costs.
+DPI = 100
 LINE_STYLES = ("-", "-.", "--", ":")
 LINE_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple")
 _SPLINE_NAMES = {3: "cubic", 5: "quintic"}
@@ -236,6 +238,7 @@ def _grid(
     n_joints: int, joint_names: Sequence[str], extra: Sequence[tuple[str, str]] = ()
 ) -> tuple[Figure, NDArray[Any]]:
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     rows = [(q[0], q[2]) for q in QUANTITIES] + list(extra)
     width, height = 1.0 + 2.7 * n_joints, 2.25 * len(rows)
@@ -256,6 +259,7 @@ def _grid(
     for ax in axes.flat:
         ax.grid(True, linewidth=0.3, alpha=0.5)
         ax.tick_params(labelsize=8)
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
     return fig, axes
 
 
@@ -278,7 +282,7 @@ def _save(fig: Figure, path: str | os.PathLike[str], formats: Sequence[str]) -> 
     for fmt in _check_formats(formats):
         out = stem.with_name(f"{stem.name}.{fmt}")
         with atomic_path(out) as temp:
-            fig.savefig(temp, format=fmt, dpi=120)
+            fig.savefig(temp, format=fmt, dpi=DPI)
         written.append(out)
     return written
 
@@ -332,8 +336,9 @@ def plot_profiles(
     for i, (quantity, order, _) in enumerate(QUANTITIES):
         for j in range(n):
             ax = axes[i, j]
-            for tv in via_t:
-                ax.axvline(tv, **VIA_STYLE).set_gid("via")
+            # one collection for the via times of an axes (one artist to draw, not n_via)
+            ax.vlines(via_t, 0.0, 1.0, transform=ax.get_xaxis_transform(), gid="via",
+                      **VIA_STYLE)
             drawn = _drawn(values, order, j)
             ax.plot(t, drawn, color=LINE_COLORS[0], linewidth=1.3, gid="profile")
             if order == 0:
