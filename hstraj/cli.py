@@ -25,7 +25,7 @@ DEFAULT_METHOD = "tsqp"
 #: Kept equal to the names in hstraj.presets.PRESETS (a test checks).
 PRESETS = ("paper",)
 SPLINES = ("quintic", "cubic", "cubic-paper")  # = hstraj.planner.SPLINES (a test checks)
-SPLINE_HELP = ("spline form (default: quintic); cubic meets the boundary velocities and "
+SPLINE_HELP = ("spline form (default: quintic, or the preset's); cubic meets the boundary velocities and "
                "accelerations (two extra knots), cubic-paper is the paper's (knots at the via "
                "points only: boundary velocities only)")
 # What the commands report (summary, files written) goes through the hstraj logger:
@@ -119,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan a case file into result.json, samples, plots, HTML")
     p.add_argument("case", type=Path, help="the case file (TOML)")
     p.add_argument("--spline", choices=list(SPLINES), default=None,
-                   help=SPLINE_HELP.replace("default: quintic", "default: quintic, or the preset's"))
+                   help=SPLINE_HELP)
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: ./hstraj-out/<case name>/)")
     p.add_argument("--bag", type=Path, default=None, metavar="DIR",
