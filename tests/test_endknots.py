@@ -152,3 +152,38 @@ def test_via_knots():
     assert via_piece_index(4).tolist() == [0, 2, 3, 4, 6]
     h = piece_intervals(np.array([[0.3, 0.7, 1.1]]))
     np.testing.assert_allclose(h, [[0.15, 0.15, 0.7, 0.55, 0.55]])
+
+
+def test_constraints_see_the_pieces_and_tsqp_the_intervals(rng):
+    # The constraint protocol's segments are the polynomial pieces (evaluate() samples them);
+    # the timing problem folds per-piece results back onto the via intervals.
+    from hstraj.timing.constraints import Constraint
+    from hstraj.timing.problem import TimingProblem
+
+    class SampledAcceleration(Constraint):  # a user constraint that samples the pieces
+        name = "sampled_acceleration"
+        homogeneous_degree = 2
+
+        def __init__(self, limit):
+            self.limit = np.asarray(limit, float)
+
+        def ratios(self, seg):
+            acc = np.abs(seg.evaluate(np.linspace(0.0, 1.0, 5), 2)).max(axis=2)
+            return acc / self.limit
+
+    q, dt, _ = _case(rng, 6, 2, False)
+    lim = Limits([10.0] * 2, [1.0, 2.0], [50.0] * 2)
+    prob = TimingProblem(q, [SampledAcceleration(lim.acceleration)], 3, extra_knots=True)
+    seg = prob.segments(dt[None, :])
+    assert seg.n_segments == 7  # m + 2 pieces
+    exact = PeakEvaluator(q, 3, extra_knots=True).peaks_batch(
+        dt[None, :], per_segment=True, per_piece=True)["acceleration"]
+    # acceleration is linear on a piece: its samples at the ends are its exact maxima
+    np.testing.assert_allclose(SampledAcceleration(lim.acceleration).ratios(seg),
+                               exact / lim.acceleration, rtol=1e-9)
+    r, _ = prob.segment_ratios(dt[None, :])
+    per_interval = PeakEvaluator(q, 3, extra_knots=True).peaks_batch(
+        dt[None, :], per_segment=True)["acceleration"]
+    np.testing.assert_allclose(r, np.sqrt((per_interval / lim.acceleration).max(axis=2)),
+                               rtol=1e-9)
+    assert r.shape == (1, 5)
