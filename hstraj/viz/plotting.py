@@ -259,7 +259,9 @@ def _grid(
     for ax in axes.flat:
         ax.grid(True, linewidth=0.3, alpha=0.5)
         ax.tick_params(labelsize=8)
-        ax.yaxis.set_major_locator(MaxNLocator(nbins=5))
+        # few ticks: creating and drawing tick objects is most of a figure's cost
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=4))
+    axes[0, 0].xaxis.set_major_locator(MaxNLocator(nbins=4))  # shared by every column
     return fig, axes
 
 
