@@ -187,3 +187,31 @@ def test_constraints_see_the_pieces_and_tsqp_the_intervals(rng):
     np.testing.assert_allclose(r, np.sqrt((per_interval / lim.acceleration).max(axis=2)),
                                rtol=1e-9)
     assert r.shape == (1, 5)
+
+
+@pytest.mark.parametrize("name", ["repeated_point", "joint_still", "one_joint_moves",
+                                  "long_short", "nothing_moves", "two_points"])
+@pytest.mark.parametrize("method", ["tsqp", "nhs", "sqp"])
+def test_nasty_paths_with_the_default_cubic(name, method):
+    # The property tests' nasty paths (test_properties.NASTY_PATHS), planned with the
+    # end-knot cubic: feasible, through the via points, at rest at both ends, and within
+    # every limit by dense sampling of the exported form.
+    from hstraj.planner import plan_joints
+
+    from .test_properties import NASTY_PATHS
+
+    q = NASTY_PATHS[name]
+    n = q.shape[1]
+    lim = Limits(np.full(n, 1.5), np.full(n, 3.0), np.full(n, 10.0), np.full(n, -10.0),
+                 np.full(n, 10.0))
+    result = plan_joints(q, lim, spline="cubic", method=method, seed=1, max_evals=300)
+    assert result.feasible and result.spline == "cubic"
+    traj = result.trajectory
+    np.testing.assert_allclose(traj(result.via_times), q, atol=1e-9)
+    ends = np.array([0.0, result.total_time])
+    np.testing.assert_allclose(traj(ends, 1), 0.0, atol=1e-9)
+    np.testing.assert_allclose(traj(ends, 2), 0.0, atol=1e-9)
+    x = traj.spline.breakpoints
+    t = np.concatenate([np.linspace(a, b, 2001) for a, b in zip(x[:-1], x[1:], strict=True)])
+    for order, limit in ((1, lim.velocity), (2, lim.acceleration), (3, lim.jerk)):
+        assert np.all(np.abs(traj(t, order)) <= limit * (1 + 1e-9) + 1e-12)

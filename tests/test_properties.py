@@ -48,7 +48,11 @@ from scipy.optimize import minimize_scalar
 from hstraj.planner import METHODS, PlanResult, plan_joints
 from hstraj.timing.limits import Limits
 
-SPLINES = {"cubic": 3, "quintic": 5}
+# The forms with knots at the via points only, whose independent rebuilds below (scipy's
+# make_interp_spline, the extended-precision reference) put knots there too. The default
+# "cubic" (extra knots in the first and last intervals) is checked against scipy on its own
+# knots in test_endknots.py.
+SPLINES = {"cubic-paper": 3, "quintic": 5}
 RATIO_TOL = 1e-9  # the issue's bound: peak / limit <= 1 + 1e-9
 VIA_TOL = 1e-9  # [rad]
 SAMPLES = 2500  # exported samples per trajectory (rate = SAMPLES / T)
@@ -730,7 +734,7 @@ def test_a_path_that_barely_moves(method: str) -> None:
     """Motion of 1e-38 rad: the default upper bounds used to fall below the lower ones."""
     q = np.array([[1e-38, 0.0], [0.0, 0.0], [2e-38, 0.0]])
     problem = JointProblem(q, _limits(2), "")
-    result = _plan(problem, "cubic", method, 60)
+    result = _plan(problem, "cubic-paper", method, 60)
     check_plan(result, problem, 3, 60)
     assert result.feasible
 
@@ -759,7 +763,7 @@ def test_the_verdict_holds_for_disparate_intervals() -> None:
     q[0, 0], q[5, 2] = 0.0, 0.1
     limits = Limits(np.full(5, 0.1), np.full(5, 0.1), np.full(5, 0.1))
     x0 = np.array([82.4, 2.07, 5.6e-3, 1.78, 68.3, 80.0, 2.99] + [5.6e-3] * 8) / 5.6
-    result = plan_joints(q, limits, spline="cubic", method="sqp", x0=x0, max_evals=1)
+    result = plan_joints(q, limits, spline="cubic-paper", method="sqp", x0=x0, max_evals=1)
     assert "stretched" in result.message
     exact = ExtendedReference(result.via_times, q, 3)
     lo, hi = exact.extremes(3)
