@@ -346,7 +346,9 @@ The harmony searches use the paper's parameters (H = 10, HMCR = 0.95, PAR = 0.35
 bw = 0.1). If `plan`'s default method is none of these, it is compared too.
 
 {BUDGET_NOTE}
-This notebook makes about 30 runs: at its default budget (10 000) it takes a few minutes.
+This notebook makes about 30 runs: at its default budget (10 000 evaluations a run) it took
+80 s of CPU time, 4 minutes of wall time on a busy 2-core machine (measured with hstraj
+0.1.0); the test suite runs it with a small budget.
 """),
     code(setup(
         imports=("from hstraj.planner import DEFAULT_LIMIT_MODE, DEFAULT_METHOD, METHODS",),
