@@ -25,9 +25,9 @@ DEFAULT_METHOD = "tsqp"
 #: Kept equal to the names in hstraj.presets.PRESETS (a test checks).
 PRESETS = ("paper",)
 SPLINES = ("quintic", "cubic", "cubic-paper")  # = hstraj.planner.SPLINES (a test checks)
-SPLINE_HELP = ("spline form (default: quintic, or the preset's); cubic meets the boundary velocities and "
-               "accelerations (two extra knots), cubic-paper is the paper's (knots at the via "
-               "points only: boundary velocities only)")
+SPLINE_HELP = ("spline form (default: quintic, or the preset's); cubic meets the boundary "
+               "velocities and accelerations (two extra knots), cubic-paper is the paper's "
+               "(knots at the via points only: boundary velocities only)")
 # What the commands report (summary, files written) goes through the hstraj logger:
 # --quiet shows warnings only, --verbose adds the library's DEBUG messages.
 _log = logging.getLogger("hstraj.cli")

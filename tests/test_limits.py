@@ -40,5 +40,6 @@ def test_rest_test_of_each_spline_form() -> None:
     b = Boundary(Z, Z, A, A)
     assert boundary_is_rest(b, 3) is True
     assert boundary_is_rest(b, 5) is False
+    assert boundary_is_rest(b, 3, extra_knots=True) is False  # the default cubic honours a
     assert boundary_is_rest(None, 3) and boundary_is_rest(None, 5)
     assert not boundary_is_rest(Boundary(A, Z), 3)

@@ -185,22 +185,27 @@ def test_max_iter_is_the_improvisation_budget_of_plan() -> None:
 
 
 @pytest.mark.parametrize("method", ["tsqp", "nhs"])
-def test_cubic_rest_test_ignores_the_accelerations_it_cannot_honour(method: str) -> None:
-    # Zero end velocities, non-zero end accelerations: the paper's cubic (Eq. 9: end
-    # velocities only) starts and ends at rest, so time scaling applies; a quintic would
-    # have to honour the accelerations, so it cannot be time-scaled.
+def test_the_rest_test_follows_what_each_form_honours(method: str) -> None:
+    # Zero end velocities, non-zero end accelerations (issue 14 item 6, with issue 12 item 1):
+    # the paper's cubic (Eq. 9: end velocities only) cannot honour them and refuses them
+    # rather than dropping them; the default cubic (extra end knots) and the quintic honour
+    # them, so neither can be time-scaled (penalty mode) and both start with them.
     z, a = np.zeros(2), np.array([0.3, -0.2])
     b = Boundary(z, z, a, -a)
-    cubic = plan_joints(Q4, LIM4, spline="cubic", boundary=b, method=method, seed=1,
-                        max_evals=1500)
-    assert cubic.limit_mode == "scaled"
-    assert "tsqp needs rest-to-rest" not in cubic.message
-    assert cubic.feasible
-    np.testing.assert_allclose(cubic.trajectory([0.0, cubic.total_time], 1), 0.0, atol=1e-12)
-    quintic = plan_joints(Q4, LIM4, spline="quintic", boundary=b, method=method, seed=1,
-                          max_evals=1500)
-    assert quintic.limit_mode == "penalty"
-    np.testing.assert_allclose(quintic.trajectory([0.0], 2)[0], a, atol=1e-9)
+    with pytest.raises(hstraj.HstrajError, match="cannot meet non-zero boundary accel"):
+        plan_joints(Q4, LIM4, spline="cubic-paper", boundary=b, method=method, seed=1,
+                    max_evals=1500)
+    for spline in ("cubic", "quintic"):
+        result = plan_joints(Q4, LIM4, spline=spline, boundary=b, method=method, seed=1,
+                             max_evals=1500)
+        assert result.limit_mode == "penalty"
+        np.testing.assert_allclose(result.trajectory([0.0], 2)[0], a, atol=1e-9)
+        np.testing.assert_allclose(result.trajectory([result.total_time], 2)[0], -a, atol=1e-9)
+    # zero velocities and accelerations: the paper's cubic is at rest, time scaling applies
+    rest = plan_joints(Q4, LIM4, spline="cubic-paper", boundary=Boundary(z, z), method=method,
+                       seed=1, max_evals=1500)
+    assert rest.limit_mode == "scaled" and rest.feasible
+    assert "tsqp needs rest-to-rest" not in rest.message
 
 
 def test_a_short_limit_vector_is_named_by_the_robots_joint_count(tmp_path) -> None:

@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 from hstraj.errors import PlanningError, SplineError
 from hstraj.spline.endknots import piece_intervals
 from hstraj.spline.evaluator import PeakEvaluator
+from hstraj.spline.peaks import PeakBatch
 from hstraj.timing.constraints import RATIO_TOL, Constraint, SegmentBatch, VelocityLimit, root
 from hstraj.timing.limits import Boundary, Limits
 
@@ -207,6 +208,12 @@ class TimingProblem:
         return np.column_stack([self.lower, self.upper])
 
     # -- evaluation ------------------------------------------------------------------------
+    def _peaks_batch(self, dt: FloatArray, per_segment: bool) -> PeakBatch:
+        """The evaluator's peaks, per polynomial piece (the end-knot cubic has m + 2)."""
+        if self.extra_knots:
+            return self.evaluator.peaks_batch(dt, per_segment=per_segment, per_piece=True)
+        return self.evaluator.peaks_batch(dt, per_segment=per_segment)
+
     def _peaks(self, dt: FloatArray, per_segment: bool) -> dict[str, FloatArray]:
         """Exact peaks of candidates dt (B, m), see `SegmentBatch.peaks`.
 
@@ -214,7 +221,7 @@ class TimingProblem:
         infinite peaks, so it ranks as infeasible instead of ending the whole run.
         """
         try:
-            return dict(self.evaluator.peaks_batch(dt, per_segment=per_segment, per_piece=True))
+            return dict(self._peaks_batch(dt, per_segment))
         except SplineError:
             pass
         n, m, bsz = self.n_joints, self._n_pieces, dt.shape[0]
@@ -227,8 +234,7 @@ class TimingProblem:
             out[key] = np.full(shape, np.inf)
         for b, row in enumerate(dt):
             try:
-                pk = self.evaluator.peaks_batch(row[None, :], per_segment=per_segment,
-                                                per_piece=True)
+                pk = self._peaks_batch(row[None, :], per_segment)
             except SplineError:
                 continue
             for key, value in pk.items():
