@@ -18,7 +18,7 @@ from hstraj.timing.limits import Limits
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = json.loads((ROOT / "benchmarks" / "results" / "long_path_reference.json").read_text())
-SPLINES = {"quintic": "quintic", "cubic_clamped": "cubic"}  # reference form -> hstraj spline
+SPLINES = {"quintic": "quintic", "cubic_clamped": "cubic-paper"}  # reference form -> hstraj spline
 
 
 def _limits() -> Limits:

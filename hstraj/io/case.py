@@ -298,7 +298,9 @@ def _robot_spec(data: dict[str, Any], p: _Parser, ang: float, file: Path | None)
         max_vel = p.joint_vector(
             jl, "max_velocity", "robot.joint_limits.max_velocity", scale=ang, positive=True
         )
-        if lower is not None and upper is not None and np.any(lower >= upper):
+        # (vectors of different lengths are named by the planner's joint-count check)
+        if (lower is not None and upper is not None and lower.shape == upper.shape
+                and np.any(lower >= upper)):
             bad = [int(i) for i in np.flatnonzero(lower >= upper)]
             raise p.error(
                 f"lower must be below upper; not so for joints {bad}", "robot.joint_limits"

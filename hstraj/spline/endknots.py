@@ -55,9 +55,10 @@ def piece_intervals(dt: FloatArray) -> FloatArray:
         h[:, 0] = h[:, 1] = 0.5 * dt[:, 0]
         h[:, 2:m] = dt[:, 1 : m - 1]
         h[:, m] = 0.5 * dt[:, -1]
-    total = np.add.accumulate(dt, axis=1)[:, -1]
-    before = np.add.accumulate(h[:, :-1], axis=1)[:, -1]
-    h[:, -1] = total - before
+    with np.errstate(invalid="ignore", over="ignore"):  # non-finite dt: the caller refuses it
+        total = np.add.accumulate(dt, axis=1)[:, -1]
+        before = np.add.accumulate(h[:, :-1], axis=1)[:, -1]
+        h[:, -1] = total - before
     return h
 
 
