@@ -381,8 +381,7 @@ def _torque_row(
     """Joint torques [N m] (forces [N]) at the dense samples against +-limit."""
     tau = np.asarray(torque.inverse_dynamics(values[0], values[1], values[2]), dtype=float)
     for j, ax in enumerate(axes):
-        for tv in via_t:
-            ax.axvline(tv, **VIA_STYLE).set_gid("via")
+        ax.vlines(via_t, 0.0, 1.0, transform=ax.get_xaxis_transform(), gid="via", **VIA_STYLE)
         ax.plot(t, tau[:, j], color=LINE_COLORS[0], linewidth=1.3, gid="profile")
         limit = float(torque.limit[j])
         bounds = (-limit, limit) if math.isfinite(limit) else ()
