@@ -69,9 +69,11 @@ class RefCase:
 
 def _urdf_path(spec: str, case_file: Path) -> Path:
     if spec.startswith(ERD):
-        from example_robot_data.robots_loader import ROBOTS
+        # Only the file's location comes from hstraj (the example-robot-data package ships
+        # URDFs, no loaders); the reference reads and models the URDF on its own.
+        from hstraj.kinematics.example_robots import example_robot_urdf
 
-        return Path(ROBOTS[spec[len(ERD):]]().df_path)
+        return example_robot_urdf(spec[len(ERD):])[0]
     path = Path(spec)
     return path if path.is_absolute() else (case_file.parent / path)
 
