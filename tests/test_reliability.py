@@ -171,6 +171,12 @@ def _sparse(tmp: Path, name: str, size: int) -> Path:
     return path
 
 
+def _nested(tmp: Path) -> Path:
+    path = tmp / "case.toml"
+    path.write_text("x = " + "[" * 100_000 + "]" * 100_000 + "\n", encoding="utf-8")
+    return path
+
+
 def _many_links(tmp: Path, n: int) -> Path:
     joints = [J(f"j{k}", "revolute", -1.0, 1.0) for k in range(n)]
     path = tmp / "many.urdf"
@@ -189,6 +195,8 @@ NOT_REGULAR = [
     ("URDF is too large", lambda t: _sparse(t, "robot.urdf", 300 * 2**20), "urdf",
      ("too large", "MB")),
     ("URDF of 6000 links", lambda t: _many_links(t, 6000), "urdf", ("links", "at most")),
+    ("URDF of 1002 links", lambda t: _many_links(t, 1000), "urdf", ("1002 links", "at most")),
+    ("case nested too deeply", lambda t: _nested(t), "case", ("nested too deeply",)),
 ]
 
 
@@ -201,7 +209,6 @@ def _not_regular_case(tmp: Path, make: object, which: str) -> Path:
     return path
 
 
-@PENDING
 @pytest.mark.parametrize(("label", "make", "which", "words"), NOT_REGULAR,
                          ids=[r[0] for r in NOT_REGULAR])
 def test_non_regular_and_huge_inputs_cli(
@@ -233,7 +240,6 @@ API_NOT_REGULAR = [
 ]
 
 
-@PENDING
 @pytest.mark.parametrize(("label", "call", "error", "words"), API_NOT_REGULAR,
                          ids=[r[0] for r in API_NOT_REGULAR])
 def test_non_regular_and_huge_inputs_api(
@@ -253,7 +259,6 @@ def test_non_regular_and_huge_inputs_api(
     assert proc.stdout.startswith("ERR") and words in proc.stdout, proc.stdout
 
 
-@PENDING
 def test_a_robot_of_many_links_within_the_bound_loads(tmp_path: Path) -> None:
     robot = hstraj.load_robot(_many_links(tmp_path, 300))
     assert robot.n_joints == 300

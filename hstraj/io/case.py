@@ -9,6 +9,7 @@ via points (Cartesian tool poses or joint positions). See
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hstraj.errors import CaseError
+from hstraj.io.files import MAX_CASE_BYTES, FileProblem, read_bounded
 from hstraj.kinematics.payload import Payload
 from hstraj.kinematics.urdf import ERD_PREFIX
 from hstraj.timing.limits import Boundary
@@ -170,19 +172,23 @@ def load_case(path: str | Path) -> Case:
         CaseError: the file is missing or malformed; the message names the file, the key
             and the problem.
     """
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise CaseError(f"the case path must be a str or os.PathLike, got {type(path).__name__}")
     path = Path(path)
     try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise CaseError("file not found; check the path", file=path) from None
-    except OSError as exc:
-        raise CaseError(f"cannot read the file ({exc.strerror})", file=path) from None
+        raw = read_bounded(path, MAX_CASE_BYTES)
+    except FileProblem as exc:
+        if exc.kind in ("missing", "special", "large"):
+            raise CaseError(exc.reason, file=path) from None
+        raise CaseError(f"cannot read the file ({exc.reason})", file=path) from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise CaseError("not UTF-8 text; a case file is TOML", file=path) from None
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"malformed TOML: {exc}", file=path) from None
+    except RecursionError:
+        raise CaseError("malformed TOML: nested too deeply", file=path) from None
     return case_from_dict(data, file=path)
 
 
@@ -448,8 +454,14 @@ def _resolve_urdf(urdf: str, file: Path | None, p: _Parser) -> str:
         try:
             if c.is_file():
                 return str(c.resolve())
+            special = c.exists() and not c.is_dir()  # a FIFO, a device: never read it
         except (OSError, ValueError):  # a name too long for the file system, a NUL byte
             continue
+        if special:
+            raise p.error(
+                f"'{c}' is not a regular file (a FIFO or a device); give a URDF file",
+                "robot.urdf",
+            )
     tried = ", ".join(str(c) for c in candidates)
     raise p.error(
         f"URDF file not found (tried {tried}); give a path relative to the case file or the "

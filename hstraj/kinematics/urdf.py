@@ -19,8 +19,13 @@ import defusedxml.ElementTree as DefusedET
 from defusedxml import DefusedXmlException
 
 from hstraj.errors import RobotError
+from hstraj.io.files import MAX_URDF_BYTES, FileProblem, read_bounded
 
-__all__ = ["ERD_PREFIX", "resolve_resource", "validate_urdf"]
+__all__ = ["ERD_PREFIX", "MAX_LINKS", "check_model_size", "resolve_resource", "validate_urdf"]
+
+#: Most links (and joints) of a URDF hstraj loads: Pinocchio's recursive parser overflows
+#: the C stack on chains of a few thousand (5000 crash it; 3000 do not, on an 8 MB stack).
+MAX_LINKS = 1000
 
 # A robot source naming an example-robot-data robot: "example-robot-data:ur5".
 ERD_PREFIX = "example-robot-data:"
@@ -149,19 +154,36 @@ def _checked_urdf(
     """Read and check a URDF once: its bytes, XML root, resource files and search folders."""
     raw = _read_urdf(file)
     root = _parse_urdf(raw, str(file))
+    check_model_size(root, str(file))
     roots = _search_roots(file, package_dirs)
     return raw, root, _check_resources(root, roots), roots
 
 
 def _read_urdf(file: Path) -> bytes:
     try:
-        return file.read_bytes()
-    except FileNotFoundError:
-        raise RobotError(f"URDF file '{file}' not found; check the path") from None
-    except IsADirectoryError:
-        raise RobotError(f"'{file}' is a folder, not a URDF file") from None
-    except OSError as exc:
-        raise RobotError(f"URDF file '{file}' cannot be read: {exc.strerror}") from None
+        return read_bounded(file, MAX_URDF_BYTES)
+    except FileProblem as exc:
+        if exc.kind == "missing":
+            raise RobotError(f"URDF file '{file}' not found; check the path") from None
+        if exc.kind == "folder":
+            raise RobotError(f"'{file}' is a folder, not a URDF file") from None
+        raise RobotError(f"URDF file '{file}' {exc.reason}") from None
+
+
+def check_model_size(root: Any, where: str) -> None:
+    """Refuse a URDF of more than `MAX_LINKS` links or joints before Pinocchio reads it.
+
+    urdfdom and Pinocchio walk the kinematic tree recursively: a chain of a few thousand
+    links overflows the C stack (a segmentation fault, no message) long before memory runs
+    out. Real robots have tens of links.
+    """
+    links = len(root.findall("link"))
+    joints = len(root.findall("joint"))
+    if max(links, joints) > MAX_LINKS:
+        raise RobotError(
+            f"{where}: {links} links and {joints} joints; hstraj loads URDFs of at most "
+            f"{MAX_LINKS} links (deeper trees crash Pinocchio's parser)"
+        )
 
 
 def _search_roots(file: Path, package_dirs: Sequence[str | os.PathLike[str]]) -> list[Path]:
