@@ -18,9 +18,7 @@ them are first used.
 
 from __future__ import annotations
 
-import importlib
 import logging
-from typing import TYPE_CHECKING, Any
 
 from hstraj._version import __version__
 from hstraj.errors import (
@@ -37,22 +35,18 @@ from hstraj.errors import (
     SplineError,
     TrajectoryError,
 )
-from hstraj.io.case import Case, bundled_case_path, bundled_robot_path, load_case
-from hstraj.timing.constraints import (
-    AccelerationLimit,
-    Constraint,
-    JerkLimit,
-    PositionRange,
-    SegmentBatch,
-    VelocityLimit,
-)
-from hstraj.timing.limits import Boundary, Limits
 
 # The library logs to "hstraj.*" and leaves the handlers to the application (hstraj.logs).
 logging.getLogger("hstraj").addHandler(logging.NullHandler())
 
+# Not typing.TYPE_CHECKING: importing typing costs milliseconds of start-up during which an
+# interrupt would escape the command line's clean-error path (mypy knows this name).
+TYPE_CHECKING = False
 if TYPE_CHECKING:
+    from typing import Any
+
     from hstraj.batch import plan_many
+    from hstraj.io.case import Case, bundled_case_path, bundled_robot_path, load_case
     from hstraj.kinematics.dynamics import InverseDynamics
     from hstraj.kinematics.ik import pose_from_xyz_rpy, solve_ik
     from hstraj.kinematics.payload import Payload
@@ -61,6 +55,15 @@ if TYPE_CHECKING:
     from hstraj.planner import plan, plan_joints
     from hstraj.result import PlanResult
     from hstraj.spline.piecewise import interpolate
+    from hstraj.timing.constraints import (
+        AccelerationLimit,
+        Constraint,
+        JerkLimit,
+        PositionRange,
+        SegmentBatch,
+        VelocityLimit,
+    )
+    from hstraj.timing.limits import Boundary, Limits
     from hstraj.timing.problem import TimingProblem
     from hstraj.trajectory import Trajectory
     from hstraj.viz.animation import export_html
@@ -110,7 +113,21 @@ __all__ = [
     "solve_ik",
 ]
 
+# Everything but the exceptions loads on first use (even numpy): `import hstraj` and the
+# command line's start-up stay within the standard library, inside its clean-error path.
 _LAZY = {
+    "Case": "hstraj.io.case",
+    "bundled_case_path": "hstraj.io.case",
+    "bundled_robot_path": "hstraj.io.case",
+    "load_case": "hstraj.io.case",
+    "Boundary": "hstraj.timing.limits",
+    "Limits": "hstraj.timing.limits",
+    "AccelerationLimit": "hstraj.timing.constraints",
+    "Constraint": "hstraj.timing.constraints",
+    "JerkLimit": "hstraj.timing.constraints",
+    "PositionRange": "hstraj.timing.constraints",
+    "SegmentBatch": "hstraj.timing.constraints",
+    "VelocityLimit": "hstraj.timing.constraints",
     "export_html": "hstraj.viz.animation",
     "InverseDynamics": "hstraj.kinematics.dynamics",
     "Payload": "hstraj.kinematics.payload",
@@ -134,6 +151,8 @@ def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'hstraj' has no attribute '{name}'")
+    import importlib
+
     value = getattr(importlib.import_module(module), name)
     globals()[name] = value
     return value

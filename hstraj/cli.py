@@ -1,7 +1,9 @@
 """The ``hstraj`` command line: ``hstraj plan``, ``hstraj demo``, ``hstraj ik``.
 
 Errors print one line on stderr and exit with status 2 (1 for an infeasible plan, 130 when
-interrupted); ``--debug`` shows the traceback instead.
+interrupted by SIGINT, 143 by SIGTERM: both leave no partial file); ``--debug`` shows the
+traceback instead. This module imports only the standard library at start-up (the numerical
+stack loads inside `main`'s error handling), so an interrupt at start-up is one line too.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -16,7 +19,13 @@ from typing import Any, NoReturn, TextIO
 
 from hstraj._version import __version__
 from hstraj.errors import HstrajError
-from hstraj.io.outputs import DEFAULT_RATE, prepare_out, safe_dirname, write_outputs
+from hstraj.io.outputs import (
+    DEFAULT_RATE,
+    folder_lock,
+    prepare_out,
+    safe_dirname,
+    write_outputs,
+)
 
 # Kept equal to hstraj.planner.METHODS / DEFAULT_METHOD (a test checks) so that --help does
 # not import the numerical stack.
@@ -31,6 +40,22 @@ SPLINE_HELP = ("spline form (default: quintic, or the preset's); cubic meets the
 # What the commands report (summary, files written) goes through the hstraj logger:
 # --quiet shows warnings only, --verbose adds the library's DEBUG messages.
 _log = logging.getLogger("hstraj.cli")
+MAX_RATE = 1e6  # [Hz] --rate bounds: beyond them a rate is a typo, not a controller
+MIN_RATE = 1e-3
+MAX_EVALS = 10**9
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like SIGINT's KeyboardInterrupt so that the same clean-up runs."""
+
+
+def _rate(text: str) -> float:
+    value = _positive_float(text)
+    if not MIN_RATE <= value <= MAX_RATE:
+        raise argparse.ArgumentTypeError(
+            f"must be at least {MIN_RATE:g} and at most {MAX_RATE:g} Hz, got {text}"
+        )
+    return value
 
 
 def _positive_float(text: str) -> float:
@@ -50,6 +75,8 @@ def _positive_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    if value > MAX_EVALS:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_EVALS:g}, got {text}")
     return value
 
 
@@ -86,8 +113,8 @@ def _add_planning_options(p: argparse.ArgumentParser) -> None:
                    help="scaled: time-scale every candidate onto its limits (default); "
                         "penalty: the intervals themselves, infeasible candidates penalised "
                         "(hstraj's reading of the paper; the preset's)")
-    p.add_argument("--rate", type=_positive_float, default=DEFAULT_RATE, metavar="HZ",
-                   help="sample rate of trajectory.csv/json (default: 250 Hz)")
+    p.add_argument("--rate", type=_rate, default=DEFAULT_RATE, metavar="HZ",
+                   help="sample rate of trajectory.csv/json (default: 250 Hz; 0.001 to 1e6)")
     p.add_argument("--no-html", action="store_true", help="skip animation.html")
     p.add_argument("--no-plots", action="store_true", help="skip the plots (profiles.png)")
     p.add_argument("--svg", action="store_true",
@@ -153,12 +180,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    args = build_parser().parse_args(argv)
-    from hstraj.logs import configure_cli_logging
-
-    configure_cli_logging(quiet=getattr(args, "quiet", False),
-                          verbose=getattr(args, "verbose", False))
+    args: argparse.Namespace | None = None
+    previous = _on_sigterm()
     try:
+        args = build_parser().parse_args(argv)
+        from hstraj.logs import configure_cli_logging
+
+        configure_cli_logging(quiet=getattr(args, "quiet", False),
+                              verbose=getattr(args, "verbose", False))
         if args.command == "plan":
             return _cmd_plan(args)
         if args.command == "demo":
@@ -166,16 +195,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "batch":
             return _cmd_batch(args)
         return _cmd_ik(args)
+    except Terminated:
+        print("hstraj: terminated; no partial file was left behind", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print("hstraj: interrupted; no partial file was left behind", file=sys.stderr)
         return 130
     except HstrajError as exc:
-        if args.debug:
+        if getattr(args, "debug", False):
             raise
         print(f"hstraj: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except Exception as exc:  # a bug of ours: still one line unless --debug
-        if args.debug:
+        if getattr(args, "debug", False):
             raise
         print(
             f"hstraj: internal error ({type(exc).__name__}: {_one_line(str(exc))}); "
@@ -183,6 +215,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 3
+    finally:
+        _restore_sigterm(previous)
+
+
+def _on_sigterm() -> Any:
+    """Make SIGTERM raise `Terminated` (main thread only); returns the handler it replaced."""
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except (ValueError, OSError, AttributeError):  # not the main thread, or no SIGTERM
+        return None
+
+
+def _restore_sigterm(previous: Any) -> None:
+    if previous is not None:
+        try:
+            signal.signal(signal.SIGTERM, previous)
+        except (ValueError, OSError):  # pragma: no cover
+            pass
 
 
 def _one_line(text: str) -> str:
@@ -225,7 +279,15 @@ def _cmd_plan(args: argparse.Namespace) -> int:
                             plots=not args.no_plots, bag=args.bag, svg=args.svg)
     _log.info(result.summary())
     _log.info(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
+    _say_removed(written, out)
     return 0 if result.feasible else 1
+
+
+def _say_removed(written: Any, out: Path) -> None:
+    removed = getattr(written, "removed", ())
+    if removed:
+        _log.info(f"removed {len(removed)} files of an earlier run from {out}/: "
+                  + ", ".join(removed))
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -248,16 +310,22 @@ def _cmd_demo(args: argparse.Namespace) -> int:
                                 plots=not args.no_plots, svg=args.svg)
         _log.info(result.summary())
         _log.info(f"wrote {len(written)} files to {sub}/")
+        _say_removed(written, sub)
         status = status or (0 if result.feasible else 1)
     # The paper's cubic, for its total time beside the default cubic's (no files).
     paper = _plan_one(case, args, "cubic-paper", robot=robot)
     _log.info(paper.summary().splitlines()[0])
-    if not args.no_plots:
-        from hstraj.viz.plotting import plot_comparison
+    with folder_lock(out):
+        comparison = out / "comparison.png"
+        if not args.no_plots:
+            from hstraj.viz.plotting import plot_comparison
 
-        plot_comparison(results, out / "comparison.png",
-                        formats=("png", "svg") if args.svg else ("png",))
-        _log.info(f"wrote {out / 'comparison.png'}")
+            plot_comparison(results, comparison,
+                            formats=("png", "svg") if args.svg else ("png",))
+            _log.info(f"wrote {comparison}")
+        elif comparison.is_file():  # an earlier demo's, with plots: not this run's
+            comparison.unlink()
+            _log.info(f"removed {comparison} of an earlier run")
     return status
 
 

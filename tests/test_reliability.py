@@ -24,6 +24,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 import tracemalloc
 from pathlib import Path
@@ -78,7 +79,7 @@ def _files(folder: Path) -> list[str]:
 MIXED_RUNS = [
     # first run's options, second run's options, files the folder must hold afterwards
     (["--spline", "quintic"], ["--spline", "cubic", "--no-plots"],
-     ["result.json", "trajectory.csv", "trajectory.json"]),
+     ["animation.html", "result.json", "trajectory.csv", "trajectory.json"]),
     (["--spline", "quintic"], ["--spline", "cubic", "--no-html"],
      ["profiles.png", "profiles.svg", "result.json", "trajectory.csv", "trajectory.json"]),
     (["--no-plots"], ["--no-plots", "--no-html"],
@@ -86,7 +87,6 @@ MIXED_RUNS = [
 ]
 
 
-@PENDING
 @pytest.mark.parametrize(("first", "second", "expected"), MIXED_RUNS)
 def test_a_folder_holds_one_runs_files(
     first: list[str], second: list[str], expected: list[str], tmp_path: Path,
@@ -119,28 +119,28 @@ def _files_of_first(first: list[str]) -> list[str]:
     return names
 
 
-@PENDING
 def test_the_folder_lock_holds_back_a_second_run(tmp_path: Path) -> None:
-    """While another process holds the folder, a run stages its files but moves none."""
-    from hstraj.io.outputs import folder_lock
+    """While another holder has the folder's lock, a run stages its files but moves none."""
+    from hstraj.io.outputs import folder_lock, write_outputs
 
     case, out = _case(tmp_path), tmp_path / "out"
+    result = hstraj.plan(case, max_evals=60)
     out.mkdir()
-    with folder_lock(out):
-        proc = subprocess.Popen([*PY, "plan", str(case), "--out", str(out), "--no-html",
-                                 "--no-plots", *FAST], stderr=subprocess.PIPE, text=True)
+    done: list[object] = []
+    with folder_lock(out):  # flock: another open of the folder, even in this process, waits
+        thread = threading.Thread(
+            target=lambda: done.append(write_outputs(result, out, html=False, plots=False)))
+        thread.start()
         deadline = time.monotonic() + 120
         while not any(p.name == "trajectory.json" for p in out.glob(".hstraj-stage-*/*")):
-            assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+            assert thread.is_alive() and time.monotonic() < deadline
+            time.sleep(0.01)
         time.sleep(0.3)
-        assert not (out / "result.json").exists()  # staged, waiting for the lock
-    assert proc.wait(timeout=120) == 0
-    assert _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
+        assert thread.is_alive() and not (out / "result.json").exists()  # waiting
+    thread.join(timeout=120)
+    assert done and _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
 
 
-@PENDING
 def test_concurrent_runs_leave_one_runs_files(tmp_path: Path) -> None:
     case, out = _case(tmp_path), tmp_path / "out"
     procs = [
@@ -328,9 +328,9 @@ def test_too_many_samples_is_refused_before_planning(
 EDGE_CLI = [
     # (label, extra argv ({tmp} filled in), exit status, words of the last stderr line)
     ("--out component of 300 bytes", ["--out", "{tmp}/" + "x" * 300], 2,
-     ("name too long",)),
+     ("too long for the file system",)),
     ("--out under a 300-byte folder", ["--out", "{tmp}/" + "y" * 300 + "/out"], 2,
-     ("name too long",)),
+     ("too long for the file system",)),
     ("--rate 1e308", ["--rate", "1e308"], 2, ("--rate", "at most")),
     ("--rate 1e-300", ["--rate", "1e-300"], 2, ("--rate",)),
     ("--out /proc", ["--out", "/proc"], 2, ("/proc", "does not accept")),
@@ -340,7 +340,6 @@ EDGE_CLI = [
 ]
 
 
-@PENDING
 @pytest.mark.parametrize(("label", "argv", "code", "words"), EDGE_CLI,
                          ids=[r[0] for r in EDGE_CLI])
 def test_edges_cli(
@@ -360,7 +359,6 @@ def test_edges_cli(
             assert w in line, line
 
 
-@PENDING
 def test_a_long_case_name_gets_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
@@ -398,22 +396,26 @@ def test_a_stretch_factor_is_never_shown_as_one(factor: float, words: str) -> No
 # -- 9. interrupted runs -------------------------------------------------------------------
 
 
-@PENDING
 def test_a_stale_stage_folder_is_removed(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                          ) -> None:
     case, out = _case(tmp_path), tmp_path / "out"
     stale = out / ".hstraj-stage-k1ll3d"
     stale.mkdir(parents=True)
     (stale / ".trajectory.csv.0badc0de.tmp.csv").write_text("half")
-    (out / ".result.json.deadbeef.tmp.json").write_text("half")  # an atomic write's temp
+    temp = out / ".comparison.png.deadbeef.tmp.png"  # an atomic write's temp, in the folder
+    temp.write_text("half")
+    young = out / ".comparison.png.0123abcd.tmp.png"  # perhaps a live demo's: kept
+    young.write_text("busy")
+    old = time.time() - 3600
+    for path in (stale, temp):
+        os.utime(path, (old, old))
     code, _, err = _run(["plan", str(case), "--out", str(out), "--no-html", "--no-plots",
                          *FAST], capsys)
     assert code == 0, err
-    assert _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
+    assert _files(out) == [young.name, "result.json", "trajectory.csv", "trajectory.json"]
     assert not stale.exists()
 
 
-@PENDING
 def test_a_live_stage_folder_is_left_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                            ) -> None:
     from hstraj.io.outputs import stage_folder
@@ -422,13 +424,14 @@ def test_a_live_stage_folder_is_left_alone(tmp_path: Path, capsys: pytest.Captur
     out.mkdir()
     with stage_folder(out) as live:  # another run, still writing
         (live / "x.tmp").write_text("busy")
+        old = time.time() - 3600
+        os.utime(live, (old, old))  # old, but locked: alive
         code, _, err = _run(["plan", str(case), "--out", str(out), "--no-html", "--no-plots",
                              *FAST], capsys)
         assert code == 0, err
         assert (live / "x.tmp").exists()
 
 
-@PENDING
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_during_planning_is_one_line(sig: int, code: int, tmp_path: Path) -> None:
     case, out = _case(tmp_path), tmp_path / "out"
@@ -443,7 +446,6 @@ def test_a_signal_during_planning_is_one_line(sig: int, code: int, tmp_path: Pat
     assert not out.exists() or _files(out) == []
 
 
-@PENDING
 @pytest.mark.parametrize("delay", [0.0, 0.01, 0.03, 0.06, 0.1, 0.2])
 def test_a_signal_at_start_up_is_at_most_one_line(delay: float, tmp_path: Path) -> None:
     case = _case(tmp_path)
@@ -452,6 +454,9 @@ def test_a_signal_at_start_up_is_at_most_one_line(delay: float, tmp_path: Path) 
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
+    if "init_import_site" in err:  # Python's own start-up, before any line of hstraj ran
+        assert str(Path(hstraj.__file__).parent) not in err, err
+        return
     assert "Traceback" not in err, err
     assert len(err.strip().splitlines()) <= 1, err
     assert proc.returncode in (0, 130, -signal.SIGINT), err

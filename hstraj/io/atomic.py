@@ -26,7 +26,17 @@ def _reason(exc: BaseException, path: Path) -> str:
     if isinstance(exc, OSError):
         code = exc.errno
         if code == errno.ENOENT:
+            if folder.is_dir():  # it exists, yet refuses new files: /proc, /sys, ...
+                return (
+                    f"folder '{folder}' does not accept new files (a virtual file system "
+                    "such as /proc?); choose another folder"
+                )
             return f"folder '{folder}' does not exist; create it first or choose another path"
+        if code == errno.ENAMETOOLONG:
+            return (
+                "a name in the path is too long for the file system (at most 255 bytes "
+                "each); choose a shorter path"
+            )
         if code == errno.ENOTDIR:
             return (
                 f"a part of the folder '{folder}' is a regular file, not a folder; "
