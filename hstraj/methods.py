@@ -27,7 +27,7 @@ from hstraj.spline.forms import BOUNDARY_MET, spline_name, unmet_boundary
 from hstraj.spline.piecewise import interpolate
 from hstraj.timing.constraints import PositionRange
 from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
-from hstraj.timing.verdict import spline_segments, verdict
+from hstraj.timing.verdict import Verdict, spline_segments, verdict
 from hstraj.trajectory import Trajectory
 
 FloatArray = NDArray[np.float64]
@@ -236,6 +236,37 @@ def solve(
     return replace(result, preset=preset) if preset is not None else result
 
 
+def stretch_note(factor: float) -> str:
+    """How much a timing was stretched, in words that never round a stretch to "1 times"."""
+    if factor - 1.0 >= 1e-5:
+        return f"stretched {factor:.8g} times"
+    return f"stretched by a factor 1 + {factor - 1.0:.3g}"
+
+
+def _broken_limits(check: Verdict, problem: TimingProblem) -> list[str]:
+    """One phrase per violated constraint, naming its worst joint (the position: its range)."""
+    names = problem.joint_names
+    phrases = []
+    for c in problem.constraint_list:
+        if c.name not in check.violated:
+            continue
+        r = np.asarray(check.ratios[c.name], dtype=float)
+        j = int(np.argmax(r))
+        if isinstance(c, PositionRange):
+            lo, hi = c._bounds(len(names))
+            excess = np.maximum(lo - check.position_range[:, 0], check.position_range[:, 1] - hi)
+            j = int(np.argmax(excess))
+            q_lo, q_hi = check.position_range[j]
+            phrases.append(
+                f"position of joint '{names[j]}' spans [{q_lo:.6g}, {q_hi:.6g}], outside its "
+                f"range [{lo[j]:.6g}, {hi[j]:.6g}] (by {excess[j]:.3g}); the path through the "
+                "via points overshoots: move the via points away from the limit"
+            )
+        else:
+            phrases.append(f"{c.name} of joint '{names[j]}' at {r[j]:.6g} times its limit")
+    return phrases
+
+
 def _finish(
     problem: TimingProblem, ran: Ran, requested: str, seed: int | None, wall: float
 ) -> PlanResult:
@@ -275,14 +306,15 @@ def _finish(
             spline = interpolate(q_via, dt, degree, boundary, extra_knots=extra)
             check = verdict(problem.constraint_list, spline_segments(spline))
         if total > 1.0:
-            notes.append(f"the optimizer's timing broke a limit, stretched {total:.6g} times")
+            notes.append(f"the optimizer's timing broke a limit, {stretch_note(total)}")
     name = spline_name(degree, extra)
     unmet = unmet_boundary(name, spline)
     if unmet:
         notes.append(unmet)
     message = "; ".join([str(getattr(ran.opt, "message", "")), *notes]).strip("; ")
     if not check.feasible:
-        message = f"{message}; the best timing found breaks a limit (see peak_ratio)".lstrip("; ")
+        broken = "; ".join(_broken_limits(check, problem)) or "the timing is not finite"
+        message = f"{message}; the best timing found breaks a limit: {broken}".lstrip("; ")
     status = int(getattr(ran.opt, "status", Status.FAILED))
     return PlanResult(
         case_name="joints",

@@ -25,7 +25,7 @@ from hstraj.presets import resolve
 from hstraj.result import PlanResult
 from hstraj.spline.forms import FORMS
 from hstraj.timing.constraints import Constraint
-from hstraj.timing.limits import Boundary, Limits
+from hstraj.timing.limits import POSITION_TOL, Boundary, Limits
 from hstraj.timing.problem import LIMIT_MODES, TimingProblem, eq14_lower_bounds
 from hstraj.timing.torque import (
     InverseDynamicsFn,
@@ -312,9 +312,9 @@ def _check_within_range(
     for i, q in enumerate(q_via):
         bad = np.zeros(q.shape, bool)
         if lo is not None:
-            bad |= q < lo - 1e-12
+            bad |= q < lo - POSITION_TOL
         if hi is not None:
-            bad |= q > hi + 1e-12
+            bad |= q > hi + POSITION_TOL
         if np.any(bad):
             j = int(np.flatnonzero(bad)[0])
             raise CaseError(

@@ -322,7 +322,6 @@ def _limit_case(tmp: Path, unit: str, q: list[list[float]]) -> Path:
     return path
 
 
-@PENDING
 @pytest.mark.parametrize(("label", "unit", "q"), AT_LIMIT, ids=[r[0] for r in AT_LIMIT])
 @pytest.mark.parametrize("spline", ["cubic", "quintic"])
 def test_a_joint_held_at_its_limit_is_feasible_api(
@@ -332,7 +331,6 @@ def test_a_joint_held_at_its_limit_is_feasible_api(
     assert result.feasible, result.message
 
 
-@PENDING
 @pytest.mark.parametrize(("label", "unit", "q"), AT_LIMIT, ids=[r[0] for r in AT_LIMIT])
 def test_a_joint_held_at_its_limit_is_feasible_cli(
     label: str, unit: str, q: list[list[float]], tmp_path: Path,
@@ -343,7 +341,6 @@ def test_a_joint_held_at_its_limit_is_feasible_cli(
     assert code == 0, err
 
 
-@PENDING
 @settings(max_examples=60, deadline=None, derandomize=True)
 @given(value=st.floats(-3.0, 3.0), n_via=st.integers(2, 12),
        spline=st.sampled_from(["cubic", "quintic"]), at_upper=st.booleans())
@@ -359,14 +356,58 @@ def test_a_constant_joint_at_either_limit_plan_joints(
     assert result.feasible, result.message
 
 
-@PENDING
-def test_leaving_the_position_range_is_named_in_the_message(tmp_path: Path) -> None:
-    # b reaches its upper limit in the middle of a fast rise: the spline overshoots it
-    q = [[0.0, 0.0, 0.1], [0.0, 1.5, 0.1], [0.0, 1.5 - 1e-3, 0.1]]
-    result = hstraj.plan(_limit_case(tmp_path, "rad", q), max_evals=100)
+# A URDF that writes its limits with 15 significant digits (2.96705972839036 for 170 deg,
+# 2.35619449019234 for 135 deg) puts them 1 ulp below the case's degrees converted to radians.
+ULP_ROBOT = [
+    J("a", "revolute", -2.96705972839036, 2.96705972839036),
+    J("b", "revolute", -2.35619449019234, 2.35619449019234),
+]
+ULP_ROWS = [
+    ("a at +170 deg", [[170.0, 0.0], [170.0, 30.0], [170.0, -20.0]]),
+    ("a at -170 deg", [[-170.0, 0.0], [-170.0, 30.0]]),
+    ("b at +135 deg", [[0.0, 135.0], [40.0, 135.0], [-20.0, 135.0]]),
+    ("both at their limits, nothing moves", [[170.0, -135.0], [170.0, -135.0]]),
+]
+
+
+@pytest.mark.parametrize(("label", "q"), ULP_ROWS, ids=[r[0] for r in ULP_ROWS])
+@pytest.mark.parametrize("spline", ["cubic", "quintic"])
+def test_a_limit_one_ulp_from_the_degree_value_api(
+    label: str, q: list[list[float]], spline: str, tmp_path: Path
+) -> None:
+    urdf = write_robot(tmp_path, ULP_ROBOT)
+    case = tmp_path / "case.toml"
+    case.write_text(joint_case(urdf, q, unit="deg", acceleration=[100.0, 100.0],
+                               jerk=[300.0, 300.0]), encoding="utf-8")
+    result = hstraj.plan(case, spline=spline, max_evals=200)
+    assert result.feasible, result.message
+
+
+@pytest.mark.parametrize(("label", "q"), ULP_ROWS, ids=[r[0] for r in ULP_ROWS])
+def test_a_limit_one_ulp_from_the_degree_value_cli(
+    label: str, q: list[list[float]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    urdf = write_robot(tmp_path, ULP_ROBOT)
+    case = tmp_path / "case.toml"
+    case.write_text(joint_case(urdf, q, unit="deg", acceleration=[100.0, 100.0],
+                               jerk=[300.0, 300.0]), encoding="utf-8")
+    code, _, err = _run(["plan", str(case), "--out", str(tmp_path / "out"), "--no-html",
+                         "--no-plots", *FAST], capsys)
+    assert code == 0, err
+
+
+@pytest.mark.parametrize("spline", ["cubic", "quintic"])
+def test_leaving_the_position_range_is_named_in_the_message(spline: str, tmp_path: Path) -> None:
+    # a stays at its limit (170 deg) for one segment, then leaves: the spline overshoots it
+    urdf = write_robot(tmp_path, ULP_ROBOT)
+    case = tmp_path / "case.toml"
+    case.write_text(joint_case(urdf, [[170.0, -135.0], [170.0, -135.0], [100.0, -135.0]],
+                               unit="deg", acceleration=[100.0, 100.0], jerk=[300.0, 300.0]),
+                    encoding="utf-8")
+    result = hstraj.plan(case, spline=spline, max_evals=200)
     assert not result.feasible
-    assert "position" in result.message and "'b'" in result.message, result.message
-    assert "peak_ratio" not in result.message
+    assert "position of joint 'a'" in result.message, result.message
+    assert "breaks a limit" in result.message and "peak_ratio" not in result.message
 
 
 # -- 5. continuous joints: nearest equivalent angle on the IK side --------------------------

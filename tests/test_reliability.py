@@ -20,6 +20,7 @@ hang is involved, a real subprocess with a timeout) and, where there is one, the
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -33,6 +34,7 @@ import numpy as np
 import pytest
 
 import hstraj
+import hstraj.errors
 from hstraj.cli import main
 from hstraj.errors import CaseError, HstrajError, RobotError
 
@@ -370,23 +372,26 @@ def test_a_long_case_name_gets_a_folder(tmp_path: Path, capsys: pytest.CaptureFi
     assert (folder / "result.json").exists()
 
 
-@PENDING
 def test_a_tiny_rate_samples_both_ends(tmp_path: Path) -> None:
+    """Any rate: the grid starts at 0 and reaches T (the k / rate grid of issue 12)."""
     result = _long_result(3.0)
-    for rate in (1e-7, 1e-3, 0.2, 1.0 / result.total_time):
+    total = result.total_time
+    for rate in (1e-300, 1e-7, 1e-3, 0.2, 1.0 / total, 0.999 / total, 1.001 / total):
         samples = result.trajectory.sample(rate)
-        assert samples.time[0] == 0.0 and samples.time[-1] == result.total_time
-        assert np.all(np.diff(samples.time) > 0)
+        assert samples.time[0] == 0.0 and samples.time[-1] >= total
+        assert samples.n_samples >= 2 and np.all(np.diff(samples.time) > 0)
+    for rate in (1e308, math.inf, 1e12):
+        with pytest.raises(hstraj.errors.HstrajError):
+            result.trajectory.sample(rate)
 
 
 @pytest.mark.parametrize(
     ("factor", "words"),
     [(1.0000000001, "1 + 1e-10"), (1.5, "1.5 times"), (1.0000123, "1.0000123 times"),
-     (1.000000123, "1 + 1.23e-07")],
+     (1.000000123, "1 + 1.23e-07"), (1.00001, "1.00001 times"), (1.0 + 2**-52, "1 + 2.22e-16")],
 )
-@PENDING
 def test_a_stretch_factor_is_never_shown_as_one(factor: float, words: str) -> None:
-    from hstraj.planner import stretch_note
+    from hstraj.methods import stretch_note
 
     note = stretch_note(factor)
     assert words in note, note

@@ -29,6 +29,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import LimitError
 
+#: How far a position may lie outside its joint range and still count as inside [rad] or
+#: [m]: the via-point check (`hstraj.planner`) and the verdict (`PositionRange.tolerance`)
+#: both use it. A joint held at a limit is evaluated a few ulps off by the spline's
+#: arithmetic, and a URDF limit written with 15 digits lies 1 ulp inside the case's degree
+#: value; 1e-9 is far below any encoder's resolution.
+POSITION_TOL = 1e-9
+
 FloatArray = NDArray[np.float64]
 
 #: Feasibility tolerance on peak / limit ratios (relative); the default `Constraint.tolerance`.
@@ -340,13 +347,14 @@ class PositionRange(Constraint):
     Its ratio is the share of the range used from the far end,
     ``1 - min(q_min - lower, upper - q_max) / (upper - lower)`` (the width is 1 rad for a
     joint bounded on one side only or with lower == upper; 0 for an unbounded joint): 1 is
-    touching, above 1 is out of range. Its margins are in radians, with no tolerance: the
-    verdict is exact.
+    touching, above 1 is out of range. Its margins are in radians; the verdict allows
+    `POSITION_TOL` (1e-9 rad or m), as the via-point check does, so a
+    joint held at a limit is not refused for the spline's rounding (issue 13).
     """
 
     name = "position"
     homogeneous_degree = 0
-    tolerance = 0.0
+    tolerance = POSITION_TOL
 
     def __init__(self, lower: ArrayLike | None, upper: ArrayLike | None) -> None:
         self.lower = None if lower is None else joint_vector(lower, "position_lower",
@@ -423,6 +431,7 @@ class PositionRange(Constraint):
 
 
 __all__ = [
+    "POSITION_TOL",
     "RATIO_TOL",
     "AccelerationLimit",
     "Constraint",

@@ -14,6 +14,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import LimitError
 from hstraj.timing.constraints import (
+    POSITION_TOL as POSITION_TOL,  # re-exported: the position tolerance of the limits
+)
+from hstraj.timing.constraints import (
     AccelerationLimit,
     Constraint,
     JerkLimit,
