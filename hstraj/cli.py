@@ -257,10 +257,13 @@ def _cmd_ik(args: argparse.Namespace) -> int:
     robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
                        base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
     q = case_joint_via_points(case, robot)
+    kinds = robot.joint_kinds
     print(f"{case.name}: {robot.n_joints} joints ({', '.join(robot.joint_names)}), "
-          f"{q.shape[0]} via points, degrees:")
-    for i, row in enumerate(np.degrees(q)):
-        print(f"  {i}: " + "  ".join(f"{x:11.6f}" for x in row))
+          f"{q.shape[0]} via points, degrees (metres for prismatic joints, marked m):")
+    for i, row in enumerate(q):
+        cells = [f"{x:11.6f} m" if kind == "prismatic" else f"{np.degrees(x):11.6f}"
+                 for x, kind in zip(row, kinds, strict=True)]
+        print(f"  {i}: " + "  ".join(cells))
     return 0
 
 

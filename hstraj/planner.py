@@ -139,11 +139,12 @@ def plan(
                ", ".join(robot.joint_names), robot.tip_frame, robot.base_frame)
     check_joint_counts(case, robot)  # before the IK, which needs the seed's length right
     start = time.perf_counter()
+    case = _in_robot_units(case, robot)
     q_via, ik_note = _case_via_points_and_note(case, robot)
     _log.debug("%d joint via points (%s, %.3f s)", q_via.shape[0],
                "inverse kinematics" if case.is_cartesian else "given", time.perf_counter() - start)
     limits = case_limits(case, robot)
-    _check_within_range(q_via, limits, robot.joint_names, case)
+    _check_within_range(q_via, limits, robot, case)
     inverse_dynamics = None
     if limits.torque is not None:
         from hstraj.kinematics.dynamics import InverseDynamics
@@ -182,9 +183,15 @@ def plan(
     return result
 
 
+def _in_robot_units(case: Case, robot: Robot) -> Case:
+    """The case with its prismatic joints' entries in metres (``angle_unit`` is for angles)."""
+    kinds = getattr(robot, "joint_kinds", ())
+    return case.with_linear_joints([k == "prismatic" for k in kinds])
+
+
 def case_joint_via_points(case: Case, robot: Robot) -> FloatArray:
-    """Joint via points of a case (n_via, n_joints) [rad]: given, or by inverse kinematics."""
-    return _case_via_points_and_note(case, robot)[0]
+    """Joint via points of a case (n_via, n_joints) [rad or m]: given, or by inverse kinematics."""
+    return _case_via_points_and_note(_in_robot_units(case, robot), robot)[0]
 
 
 def _case_via_points_and_note(case: Case, robot: Robot) -> tuple[FloatArray, str]:
@@ -262,6 +269,7 @@ def check_joint_counts(case: Case, robot: Robot) -> None:
 
 def case_limits(case: Case, robot: Robot) -> Limits:
     """The limits a case plans against: the case's, else the URDF's (position, velocity)."""
+    case = _in_robot_units(case, robot)
     check_joint_counts(case, robot)
     velocity = case.velocity
     if velocity is None:
@@ -305,10 +313,17 @@ def _case_torque(case: Case, robot: Robot) -> FloatArray | None:
     return case.torque
 
 
-def _check_within_range(
-    q_via: FloatArray, limits: Limits, names: Sequence[str], case: Case
-) -> None:
+def joint_value_text(value: float, kind: str) -> str:
+    """A joint position for a message: degrees, or metres for a prismatic joint."""
+    if kind == "prismatic":
+        return f"{value:.6g} m"
+    return f"{np.degrees(value):.4f} deg"
+
+
+def _check_within_range(q_via: FloatArray, limits: Limits, robot: Robot, case: Case) -> None:
     lo, hi = limits.position_lower, limits.position_upper
+    names = robot.joint_names
+    kinds = tuple(getattr(robot, "joint_kinds", ())) or ("revolute",) * len(names)
     for i, q in enumerate(q_via):
         bad = np.zeros(q.shape, bool)
         if lo is not None:
@@ -317,10 +332,12 @@ def _check_within_range(
             bad |= q > hi + POSITION_TOL
         if np.any(bad):
             j = int(np.flatnonzero(bad)[0])
+            low = lo[j] if lo is not None else -np.inf
+            high = hi[j] if hi is not None else np.inf
             raise CaseError(
-                f"via point {i} puts joint '{names[j]}' at {np.degrees(q[j]):.4f} deg, outside "
-                f"its range [{np.degrees(lo[j]) if lo is not None else -np.inf:.4f}, "
-                f"{np.degrees(hi[j]) if hi is not None else np.inf:.4f}] deg",
+                f"via point {i} puts joint '{names[j]}' at {joint_value_text(q[j], kinds[j])}, "
+                f"outside its range [{joint_value_text(low, kinds[j])}, "
+                f"{joint_value_text(high, kinds[j])}]",
                 file=case.path,
                 key=f"via_points[{i}]",
             )

@@ -124,7 +124,6 @@ def _mixed_case(tmp: Path, unit: str, q: list[list[float]]) -> Path:
     return path
 
 
-@PENDING
 @pytest.mark.parametrize(("unit", "q"), UNITS, ids=[u[0] for u in UNITS])
 def test_prismatic_values_are_metres_in_either_unit_api(
     unit: str, q: list[list[float]], tmp_path: Path
@@ -139,7 +138,6 @@ def test_prismatic_values_are_metres_in_either_unit_api(
     assert result.limits.position_upper[1] == 0.5
 
 
-@PENDING
 def test_both_units_give_the_same_plan(tmp_path: Path) -> None:
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
@@ -148,7 +146,6 @@ def test_both_units_give_the_same_plan(tmp_path: Path) -> None:
     np.testing.assert_allclose(deg.intervals, rad.intervals, rtol=1e-9)
 
 
-@PENDING
 @pytest.mark.parametrize(("unit", "q"), UNITS, ids=[u[0] for u in UNITS])
 def test_prismatic_values_are_metres_in_either_unit_cli(
     unit: str, q: list[list[float]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -162,14 +159,49 @@ def test_prismatic_values_are_metres_in_either_unit_cli(
     assert doc["limits"]["position_upper"][1] == 0.5
 
 
-@PENDING
 def test_the_ik_command_prints_metres_for_a_prismatic_joint(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     code, out, err = _run(["ik", str(_mixed_case(tmp_path, *UNITS[1]))], capsys)
     assert code == 0, err
-    assert "0.450000 m" in out.replace("  ", " ") or "0.450000" in out
+    assert "0.450000 m" in out
     assert "25.783" not in out  # 0.45 m shown as degrees (0.45 rad = 25.78 deg) is wrong
+
+
+def test_every_per_joint_entry_of_a_prismatic_joint_stays_in_metres() -> None:
+    from hstraj.io.case import case_from_dict
+
+    data = {
+        "angle_unit": "deg",
+        "robot": {"urdf": "example-robot-data:ur5",
+                  "joint_limits": {"lower": [-90.0, 0.0], "upper": [90.0, 0.5],
+                                   "max_velocity": [90.0, 0.3]}},
+        "limits": {"velocity": [45.0, 0.2], "acceleration": [90.0, 0.8], "jerk": [180.0, 2.0]},
+        "boundary": {"start_velocity": [9.0, 0.01], "end_acceleration": [18.0, 0.02]},
+        "ik": {"seed": [30.0, 0.25]},
+        "via_points": [{"q": [0.0, 0.1]}, {"q": [45.0, 0.4]}],
+    }
+    case = case_from_dict(data).with_linear_joints([False, True])
+    rad = math.pi / 180
+    np.testing.assert_array_equal(case.via_q, [[0.0, 0.1], [45.0 * rad, 0.4]])
+    np.testing.assert_array_equal(case.velocity, [45.0 * rad, 0.2])
+    np.testing.assert_array_equal(case.acceleration, [90.0 * rad, 0.8])
+    np.testing.assert_array_equal(case.jerk, [180.0 * rad, 2.0])
+    np.testing.assert_array_equal(case.robot.position_upper, [90.0 * rad, 0.5])
+    np.testing.assert_array_equal(case.robot.max_velocity, [90.0 * rad, 0.3])
+    np.testing.assert_array_equal(case.ik_seed, [30.0 * rad, 0.25])
+    assert case.boundary is not None
+    np.testing.assert_array_equal(case.boundary.start_velocity, [9.0 * rad, 0.01])
+    np.testing.assert_array_equal(case.boundary.end_acceleration, [18.0 * rad, 0.02])
+    np.testing.assert_array_equal(case.boundary.end_velocity, [0.0, 0.0])
+    assert case.with_linear_joints([False, True]) is case  # idempotent
+
+
+def test_a_prismatic_via_point_outside_its_range_is_said_in_metres(tmp_path: Path) -> None:
+    case = _mixed_case(tmp_path, "deg", [[0.0, 0.1, 0.0], [10.0, 0.7, 20.0]])
+    with pytest.raises(hstraj.errors.CaseError, match=r"'slide' at 0.7 m, outside its range "
+                       r"\[0 m, 0.5 m\]"):
+        hstraj.plan(case, max_evals=40)
 
 
 # -- 3. mimic joints -----------------------------------------------------------------------
@@ -497,7 +529,6 @@ def mixed_robots(draw: st.DrawFn) -> tuple[list[J], list[list[float]]]:
     return joints, rows
 
 
-@PENDING
 @settings(max_examples=10, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(robot=mixed_robots(), unit=st.sampled_from(["rad", "deg"]),

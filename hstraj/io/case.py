@@ -3,7 +3,9 @@
 A case names the robot, the planned joints, the limits, the boundary conditions and the
 via points (Cartesian tool poses or joint positions). See
 ``hstraj/data/qh165_spot_weld.toml`` for a complete example. Every angle in a file is in
-``angle_unit`` ("deg" or "rad"); the `Case` holds radians.
+``angle_unit`` ("deg" or "rad"); the `Case` holds radians. The unit applies to angles only:
+the entries of a prismatic joint are metres (m/s, m/s^2, m/s^3) in either unit
+(`Case.with_linear_joints` applies this once the robot says which joints are prismatic).
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from __future__ import annotations
 import math
 import os
 import sys
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -128,6 +131,64 @@ class Case:
     reference: dict[str, Any] = field(default_factory=dict)
     torque: FloatArray | str | None = None
     payload: Payload | None = None
+    angle_unit: str = "rad"
+    file_values: dict[str, FloatArray] = field(default_factory=dict, repr=False)
+
+    def with_linear_joints(self, linear: Sequence[bool]) -> Case:
+        """This case with the entries of prismatic joints taken as written, in metres.
+
+        ``angle_unit`` applies to angles only. The parser cannot know which joints are
+        prismatic (the URDF says), so it converts every per-joint entry; once the robot
+        is known, this puts the prismatic joints' entries (via points, limits, boundary,
+        IK seed, position overrides) back to the file's values [m, m/s, m/s^2, m/s^3].
+        Idempotent; a case in radians, or without prismatic joints, is returned as it is.
+
+        Args:
+            linear: one flag per planned joint, True for a prismatic joint.
+        """
+        mask = np.asarray(linear, dtype=bool).reshape(-1)
+        if self.angle_unit != "deg" or not mask.any() or not self.file_values:
+            return self
+
+        def fix(vec: FloatArray | None, key: str) -> FloatArray | None:
+            raw = self.file_values.get(key)
+            if vec is None or raw is None or raw.shape != vec.shape or vec.ndim != 1:
+                return vec
+            if raw.shape != mask.shape:
+                return vec  # another number of joints: the planner reports the mismatch
+            out = np.array(vec, dtype=float)
+            out[mask] = raw[mask]
+            return out
+
+        via_q = self.via_q
+        if via_q is not None:
+            rows = [fix(row, f"via_points[{i}].q") for i, row in enumerate(via_q)]
+            via_q = np.array(rows, dtype=float)
+        boundary = self.boundary
+        if boundary is not None:
+            keys = ("start_velocity", "end_velocity", "start_acceleration", "end_acceleration")
+            fixed = [fix(getattr(boundary, k), f"boundary.{k}") for k in keys]
+            boundary = Boundary(*(v if v is not None else getattr(boundary, k)
+                                  for v, k in zip(fixed, keys, strict=True)))
+        robot = replace(
+            self.robot,
+            position_lower=fix(self.robot.position_lower, "robot.joint_limits.lower"),
+            position_upper=fix(self.robot.position_upper, "robot.joint_limits.upper"),
+            max_velocity=fix(self.robot.max_velocity, "robot.joint_limits.max_velocity"),
+        )
+        acceleration = fix(self.acceleration, "limits.acceleration")
+        jerk = fix(self.jerk, "limits.jerk")
+        return replace(
+            self,
+            robot=robot,
+            velocity=fix(self.velocity, "limits.velocity"),
+            acceleration=self.acceleration if acceleration is None else acceleration,
+            jerk=self.jerk if jerk is None else jerk,
+            boundary=boundary,
+            ik_seed=fix(self.ik_seed, "ik.seed"),
+            via_q=via_q,
+            file_values={},  # done: a second call changes nothing
+        )
 
     @property
     def n_via(self) -> int:
@@ -259,6 +320,8 @@ def case_from_dict(data: dict[str, Any], *, file: Path | None = None) -> Case:
         reference=reference,
         torque=torque,
         payload=payload,
+        angle_unit=unit,
+        file_values=p.raw,
     )
 
 
@@ -480,6 +543,7 @@ class _Parser:
         # vectors are then checked against it when the case is planned
         # (`hstraj.planner.check_joint_counts`), so that the short vector is the one named.
         self.n: int | None = None
+        self.raw: dict[str, FloatArray] = {}  # per-joint vectors as written, by dotted key
 
     def error(self, problem: str, key: str | None = None) -> CaseError:
         return CaseError(problem, file=self.file, key=key)
@@ -585,4 +649,6 @@ class _Parser:
         if positive and np.any(vec <= 0):
             bad = [int(i) for i in np.flatnonzero(vec <= 0)]
             raise self.error(f"must be > 0 for every joint; entries {bad} are not", full)
+        vec.setflags(write=False)
+        self.raw[full] = vec  # as written: prismatic joints' entries are metres
         return vec * scale
