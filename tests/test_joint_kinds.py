@@ -428,18 +428,22 @@ def test_a_limit_one_ulp_from_the_degree_value_cli(
     assert code == 0, err
 
 
+@pytest.mark.parametrize(("past", "feasible"), [(1e-7, False), (2e-9, False), (5e-10, True),
+                                                 (0.0, True), (-1e-3, True)])
 @pytest.mark.parametrize("spline", ["cubic", "quintic"])
-def test_leaving_the_position_range_is_named_in_the_message(spline: str, tmp_path: Path) -> None:
-    # a stays at its limit (170 deg) for one segment, then leaves: the spline overshoots it
-    urdf = write_robot(tmp_path, ULP_ROBOT)
-    case = tmp_path / "case.toml"
-    case.write_text(joint_case(urdf, [[170.0, -135.0], [170.0, -135.0], [100.0, -135.0]],
-                               unit="deg", acceleration=[100.0, 100.0], jerk=[300.0, 300.0]),
-                    encoding="utf-8")
-    result = hstraj.plan(case, spline=spline, max_evals=200)
-    assert not result.feasible
-    assert "position of joint 'a'" in result.message, result.message
-    assert "breaks a limit" in result.message and "peak_ratio" not in result.message
+def test_the_position_tolerance_is_the_documented_one(
+    past: float, feasible: bool, spline: str
+) -> None:
+    """A last via point ``past`` beyond the upper limit: within POSITION_TOL it is inside."""
+    from hstraj.timing.constraints import POSITION_TOL
+
+    assert POSITION_TOL == 1e-9
+    limits = hstraj.Limits([1.0], [1.0], [1.0], [-2.0], [1.5])
+    result = hstraj.plan_joints([[0.0], [1.5 + past]], limits, spline=spline, max_evals=200)
+    assert result.feasible == feasible, result.message
+    if not feasible:
+        assert "position of joint 'joint_1'" in result.message, result.message
+        assert "breaks a limit" in result.message and "peak_ratio" not in result.message
 
 
 # -- 5. continuous joints: nearest equivalent angle on the IK side --------------------------
