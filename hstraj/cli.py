@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
 from hstraj._version import __version__
-from hstraj.errors import HstrajError
+from hstraj.errors import HstrajError, OutputError
 from hstraj.io.outputs import (
     DEFAULT_RATE,
     folder_lock,
@@ -277,13 +277,38 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         from hstraj.io.rosbag import check_bag_target
 
         check_bag_target(args.bag)
-    result = _plan_one(case, args, args.spline)
+    robot = _check_before_planning(case, args)
+    result = _plan_one(case, args, args.spline, robot=robot)
     written = write_outputs(result, out, rate=args.rate, html=not args.no_html,
                             plots=not args.no_plots, bag=args.bag, svg=args.svg)
     _log.info(result.summary())
     _log.info(f"wrote {len(written)} files to {out}/: " + ", ".join(p.name for p in written))
     _say_removed(written, out)
     return 0 if result.feasible else 1
+
+
+def _check_before_planning(case: Any, args: argparse.Namespace) -> Any:
+    """Check what can fail after the optimisation before it runs; returns the loaded robot.
+
+    The robot and its via points (IK) load, the animation's geometry builds (unless
+    ``--no-html``), and the shortest possible plan sampled at ``--rate`` fits an export.
+    """
+    from hstraj.kinematics.robot import load_robot
+    from hstraj.planner import case_joint_via_points, case_limits, shortest_duration
+    from hstraj.trajectory import MAX_SAMPLES
+
+    robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
+                       base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
+    if not args.no_html:
+        robot.visual_model  # noqa: B018 - builds (loads meshes) now: a bad mesh fails first
+    t_min = shortest_duration(case_joint_via_points(case, robot), case_limits(case, robot),
+                              case.boundary)
+    if t_min * args.rate > MAX_SAMPLES:
+        raise OutputError(
+            f"--rate {args.rate:g} Hz: every plan of this case lasts at least {t_min:.6g} s, "
+            f"so trajectory.csv/.json would hold over {MAX_SAMPLES} samples; lower --rate"
+        )
+    return robot
 
 
 def _say_removed(written: Any, out: Path) -> None:

@@ -313,6 +313,30 @@ def _case_torque(case: Case, robot: Robot) -> FloatArray | None:
     return case.torque
 
 
+def shortest_duration(q_via: ArrayLike, limits: Limits, boundary: Boundary | None = None
+                      ) -> float:
+    """A lower bound of the total time T [s] of any plan through ``q_via`` within ``limits``.
+
+    The sum of the Eq. (14) interval bounds (each segment's largest joint move over its
+    velocity limit) and, from rest (``boundary`` None or at rest), the time to reach each
+    joint's farthest via point from the start with the acceleration and jerk limits
+    (``sqrt(2 D / a)`` and ``cbrt(6 D / j)``). Cheap: it lets a caller check what depends on
+    T (the number of samples of an export) before planning.
+
+    Args:
+        q_via: joint via points (n_via, n_joints) [rad].
+        limits: the limits.
+        boundary: boundary conditions; None for rest to rest.
+    """
+    q = np.asarray(q_via, dtype=float)
+    bound = float(eq14_lower_bounds(q, limits.velocity).sum())
+    if boundary is None or boundary.is_rest:
+        reach = np.abs(q - q[0]).max(axis=0)  # farthest excursion of each joint from rest
+        bound = max(bound, float(np.max(np.sqrt(2.0 * reach / limits.acceleration))),
+                    float(np.max(np.cbrt(6.0 * reach / limits.jerk))))
+    return bound
+
+
 def joint_value_text(value: float, kind: str) -> str:
     """A joint position for a message: degrees, or metres for a prismatic joint."""
     if kind == "prismatic":

@@ -20,10 +20,9 @@ The exports (formats and readers in :mod:`hstraj.io.export`, written atomically)
 
 from __future__ import annotations
 
-import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -34,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from hstraj.errors import TrajectoryError
 from hstraj.io import export
 from hstraj.io.atomic import atomic_write_text
+from hstraj.io.stream import STREAM, write_csv, write_json
 
 FloatArray = NDArray[np.float64]
 
@@ -42,7 +42,9 @@ __all__ = ["Samples", "Trajectory", "sample_times"]
 # Times this close to the ends of [0, T] (relative to max(T, 1 s)) are the ends: the
 # rounding of the caller's own sum of the intervals, never a real time outside.
 _END_RTOL = 1e-12
-_MAX_SAMPLES = 50_000_000
+MAX_SAMPLES = 50_000_000  # most samples of a sampled export (gigabytes of CSV)
+_MAX_SAMPLES = MAX_SAMPLES
+_BLOCK = 1024  # samples evaluated and written at a time by the streaming exports
 
 
 class _SplineLike(Protocol):
@@ -371,12 +373,30 @@ class Trajectory:
             TrajectoryError: ``rate_hz`` is not finite and > 0, or the spline gives
                 non-finite values.
         """
-        times = sample_times(self._duration, rate_hz, ends_at_rest=self._ends_at_rest)
+        return self._samples_at(
+            sample_times(self._duration, rate_hz, ends_at_rest=self._ends_at_rest)
+        )
+
+    def _samples_at(self, times: FloatArray) -> Samples:
         values = [self(times, order) for order in range(4)]
         for order, arr in enumerate(values):
             if not np.all(np.isfinite(arr)):
                 raise TrajectoryError(f"the spline gave non-finite values for derivative {order}")
         return Samples(times, *values)
+
+    def _sample_blocks(self, rate_hz: float) -> tuple[int, Iterator[Samples]]:
+        """The samples of :meth:`sample`, a block of `_BLOCK` at a time, and their number.
+
+        The grid (8 bytes a sample) is made at once, so a bad rate raises here, before any
+        file is opened; the values (and their text) are made block by block.
+        """
+        times = sample_times(self._duration, rate_hz, ends_at_rest=self._ends_at_rest)
+
+        def blocks() -> Iterator[Samples]:
+            for start in range(0, times.size, _BLOCK):
+                yield self._samples_at(times[start : start + _BLOCK])
+
+        return int(times.size), blocks()
 
     # -- export ------------------------------------------------------------------------
 
@@ -409,7 +429,11 @@ class Trajectory:
             TrajectoryError: bad ``rate_hz`` or ``effort``.
             OutputError: the file cannot be written.
         """
-        return atomic_write_text(path, self.csv_text(rate_hz, effort))
+        if effort is not None:  # with effort columns: built whole (efforts come whole)
+            return atomic_write_text(path, self.csv_text(rate_hz, effort))
+        _, blocks = self._sample_blocks(rate_hz)  # streamed: memory flat in the duration
+        header = export.csv_header(self._names)
+        return write_csv(path, header, (export.csv_rows(block) for block in blocks))
     def json_document(
         self, rate_hz: float = 250.0, effort: ArrayLike | None = None
     ) -> dict[str, Any]:
@@ -446,8 +470,21 @@ class Trajectory:
             TrajectoryError: bad ``rate_hz`` or ``effort``.
             OutputError: the file cannot be written.
         """
-        text = json.dumps(self.json_document(rate_hz, effort), allow_nan=False)
-        return atomic_write_text(path, text + "\n")
+        n, blocks = self._sample_blocks(rate_hz)  # streamed: memory flat in the duration
+        efforts = export.check_effort_rows(effort, n, self.n_joints)
+
+        def points() -> Iterator[list[Any]]:
+            start = 0
+            for block in blocks:
+                rows = None if efforts is None else efforts[start : start + block.n_samples]
+                start += block.n_samples
+                yield list(export.ros_points(block, rows))
+
+        skeleton = export.joint_trajectory_document(
+            self._samples_at(np.zeros(1)), self._names, None
+        )
+        skeleton["points"] = STREAM.format("points")
+        return write_json(path, skeleton, {"points": points()})
 
     def to_dict(self, rate_hz: float | None = None) -> dict[str, Any]:
         """What ``result.json`` says of the trajectory (JSON-ready; radians and seconds).

@@ -278,7 +278,6 @@ def _long_result(seconds: float) -> hstraj.PlanResult:
                               joint_names=["a"])
 
 
-@PENDING
 def test_csv_and_json_are_streamed(tmp_path: Path) -> None:
     result = _long_result(400.0)
     traj = result.trajectory
@@ -292,11 +291,47 @@ def test_csv_and_json_are_streamed(tmp_path: Path) -> None:
         assert peak < size / 4, (name, peak, size)
 
 
-@PENDING
-def test_streamed_json_is_the_document(tmp_path: Path) -> None:
-    result = _long_result(3.0)
-    path = result.trajectory.to_json(tmp_path / "t.json", 50.0)
-    assert json.loads(path.read_text()) == result.trajectory.json_document(50.0)
+def _reference_csv(traj: hstraj.Trajectory, rate: float) -> str:
+    """The CSV built in memory from `Trajectory.sample` with the csv module (the old way)."""
+    import csv
+    import io
+
+    s = traj.sample(rate)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["time"] + [f"{n}{x}" for n in traj.joint_names
+                                for x in ("_pos", "_vel", "_acc", "_jerk")])
+    block = np.stack([s.position, s.velocity, s.acceleration, s.jerk], axis=2)
+    for t, row in zip(s.time.tolist(), block.reshape(s.n_samples, -1).tolist(), strict=True):
+        writer.writerow([repr(t), *map(repr, row)])
+    return buffer.getvalue()
+
+
+def _reference_points(traj: hstraj.Trajectory, rate: float) -> list[dict]:
+    s = traj.sample(rate)
+    out = []
+    for k, t in enumerate(s.time.tolist()):
+        ns = round(t * 1e9)
+        out.append({"positions": s.position[k].tolist(), "velocities": s.velocity[k].tolist(),
+                    "accelerations": s.acceleration[k].tolist(), "effort": [],
+                    "time_from_start": {"sec": ns // 10**9, "nanosec": ns % 10**9}})
+    return out
+
+
+@pytest.mark.parametrize("seconds", [3.0, 40.0])  # 40 s at 250 Hz: several blocks
+def test_streamed_files_are_the_documents(seconds: float, tmp_path: Path) -> None:
+    traj = _long_result(seconds).trajectory
+    path = traj.to_json(tmp_path / "t.json", 250.0)
+    text = path.read_text()
+    assert text == json.dumps(json.loads(text)) + "\n"  # what json.dumps writes, exactly
+    doc = json.loads(text)
+    assert list(doc) == ["header", "joint_names", "points"]
+    assert doc["points"] == _reference_points(traj, 250.0)
+    assert doc == traj.json_document(250.0)
+    assert traj.to_csv(tmp_path / "t.csv", 250.0).read_text() == _reference_csv(traj, 250.0)
+    effort = np.arange(traj.sample(250.0).n_samples, dtype=float)[:, None] * 0.5
+    doc = json.loads(traj.to_json(tmp_path / "e.json", 250.0, effort=effort).read_text())
+    assert [p["effort"] for p in doc["points"]] == effort.tolist()
 
 
 def test_the_animation_frames_are_capped(tmp_path: Path) -> None:
@@ -310,7 +345,6 @@ def test_the_animation_frames_are_capped(tmp_path: Path) -> None:
     assert path.stat().st_size < 40_000_000
 
 
-@PENDING
 def test_too_many_samples_is_refused_before_planning(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -323,6 +357,21 @@ def test_too_many_samples_is_refused_before_planning(
     assert "--rate" in line and "samples" in line
     assert "rate_hz" not in line
     assert time.process_time() - start < 60  # no 20000-evaluation search ran first
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("spline", ["cubic", "quintic"])
+def test_the_shortest_duration_is_a_lower_bound(seed: int, spline: str) -> None:
+    from hstraj.planner import shortest_duration
+
+    rng = np.random.default_rng(seed)
+    n_via, n = int(rng.integers(2, 8)), int(rng.integers(1, 4))
+    q = np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+    limits = hstraj.Limits(rng.uniform(0.2, 3.0, n), rng.uniform(0.2, 3.0, n),
+                           rng.uniform(0.2, 9.0, n))
+    result = hstraj.plan_joints(q, limits, spline=spline, max_evals=400)
+    assert result.feasible
+    assert shortest_duration(q, limits) <= result.total_time * (1 + 1e-12)
 
 
 # -- 8. names and numbers at the edges -----------------------------------------------------

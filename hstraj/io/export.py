@@ -23,9 +23,11 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import OutputError, TrajectoryError
+
+FloatArray = NDArray[np.float64]
 
 if TYPE_CHECKING:
     from hstraj.trajectory import Samples
@@ -44,6 +46,21 @@ __all__ = [
 CSV_SUFFIXES = ("_pos", "_vel", "_acc", "_jerk")
 #: The column suffix of a joint's effort, after its four others, when efforts are known.
 EFFORT_SUFFIX = "_effort"
+
+
+def csv_header(joint_names: Sequence[str]) -> list[str]:
+    """The CSV's column names without effort: ``time``, then ``J_pos, J_vel, J_acc, J_jerk``."""
+    return ["time"] + [name + suffix for name in joint_names for suffix in CSV_SUFFIXES]
+
+
+def csv_rows(samples: Samples) -> str:
+    """The CSV rows of ``samples`` without effort, as text (numbers are ``repr`` floats)."""
+    # (N, n_joints, 4) -> (N, 4 * n_joints): joint-major, then pos/vel/acc/jerk
+    block = np.stack(
+        [samples.position, samples.velocity, samples.acceleration, samples.jerk], axis=2
+    ).reshape(samples.n_samples, -1)
+    rows = np.column_stack([samples.time, block]).tolist()
+    return "".join(",".join(map(repr, row)) + "\n" for row in rows)
 
 
 def csv_text(
@@ -128,6 +145,25 @@ def joint_trajectory_document(
         "joint_names": list(joint_names),
         "points": list(ros_points(samples, effort)),
     }
+
+
+def check_effort_rows(effort: ArrayLike | None, n_samples: int, n_joints: int
+                      ) -> FloatArray | None:
+    """``effort`` as a checked (n_samples, n_joints) array, or None."""
+    if effort is None:
+        return None
+    try:
+        arr = np.asarray(effort, dtype=float)
+    except (TypeError, ValueError):
+        raise TrajectoryError("effort must be a numeric array (N, n_joints) [N m or N]") from None
+    if arr.shape != (n_samples, n_joints):
+        raise TrajectoryError(
+            f"effort must have one row per sample, shape {(n_samples, n_joints)}, got "
+            f"{arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise TrajectoryError("effort must be finite (no NaN or inf)")
+    return arr
 
 
 def _check_effort(effort: ArrayLike | None, samples: Samples) -> list[list[float]]:
