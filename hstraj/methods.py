@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hstraj.checks import float_array, optional_positive_float, positive_int
 from hstraj.errors import PlanningError, SplineError
 from hstraj.optimize.base import Status
 from hstraj.optimize.harmony import HarmonyOptions, harmony_search
@@ -113,8 +114,15 @@ def _harmony(variant: str) -> Callable[[TimingProblem, HarmonyOptions, Run], Ran
         # With polish, keep part of the budget for the exact local finish. Two budgets: NI
         # improvisations (the IHS schedule's clock) and the evaluation cap.
         reserve = min(run.max_evals // 4, 40 * (problem.n_vars + 1)) if run.polish else 0
+        if run.max_evals - reserve < 2 * opts.hms:  # never spend more than was given
+            raise PlanningError(
+                f"max_evals={run.max_evals} is below the {2 * opts.hms + reserve} evaluations "
+                f"{variant} needs (twice its harmony memory, hms={opts.hms}"
+                + (f", plus {reserve} kept for the polish" if reserve else "")
+                + "); raise max_evals or lower hms"
+            )
         ni = opts.max_iter if run.max_iter is None else int(run.max_iter)
-        opts = replace(opts, max_evals=int(max(run.max_evals - reserve, 2 * opts.hms)),
+        opts = replace(opts, max_evals=int(run.max_evals - reserve),
                        max_iter=ni, stop_below=run.stop_below)
         # Penalty mode: the penalised value says whether a candidate is feasible, so a
         # line-search trial point costs one evaluation (no feasible() call before it).
@@ -221,9 +229,12 @@ def solve(
         isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1
     ):
         raise PlanningError(f"max_iter must be a positive integer or None, got {max_iter!r}")
-    if stop_below is not None and not (np.isfinite(stop_below) and stop_below > 0):
-        raise PlanningError(f"stop_below must be a positive number of seconds, got {stop_below}")
-    start = None if x0 is None else np.asarray(x0, dtype=float)
+    stop_below = optional_positive_float(stop_below, "stop_below", PlanningError)
+    if seed is not None:
+        seed = positive_int(seed, "seed", PlanningError, minimum=0)
+    if callback is not None and not callable(callback):
+        raise PlanningError(f"callback must be callable or None, got {type(callback).__name__}")
+    start = None if x0 is None else float_array(x0, "x0", PlanningError, ndim=1)
     run = Run(seed, int(max_evals), stop_below, start, callback, bool(polish), max_iter)
     begin = time.perf_counter()
     ran = entry.run(problem, options, run)

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hstraj.checks import float_array
 from hstraj.errors import CaseError, PlanningError
 from hstraj.io.case import Case, load_case
 from hstraj.methods import DEFAULT_MAX_EVALS, DEFAULT_METHOD, PAPER_SQP_START, solve
@@ -126,6 +127,13 @@ def plan(
     """
     if not isinstance(case, Case):
         case = load_case(case)
+    if robot is not None:
+        from hstraj.kinematics.robot import Robot as _Robot
+
+        if not isinstance(robot, _Robot):
+            raise PlanningError(
+                f"robot must be a hstraj.Robot (load_robot) or None, got {type(robot).__name__}"
+            )
     if robot is None:
         from hstraj.kinematics.robot import load_robot
 
@@ -313,6 +321,29 @@ def _case_torque(case: Case, robot: Robot) -> FloatArray | None:
     return case.torque
 
 
+def _check_plan_arguments(limits: Any, boundary: Any, joint_names: Any) -> None:
+    """Type checks of `plan_joints` arguments (values are checked where they are used)."""
+    if not isinstance(limits, Limits) and not (
+        isinstance(limits, (list, tuple)) and limits
+        and all(isinstance(c, Constraint) for c in limits)
+    ):
+        raise PlanningError(
+            f"limits must be a hstraj.Limits or a list of constraints, got "
+            f"{type(limits).__name__}"
+        )
+    if boundary is not None and not isinstance(boundary, Boundary):
+        raise PlanningError(
+            f"boundary must be a hstraj.Boundary or None, got {type(boundary).__name__}"
+        )
+    if joint_names is not None and (
+        isinstance(joint_names, str) or not isinstance(joint_names, (list, tuple))
+        or not all(isinstance(n, str) for n in joint_names)
+    ):
+        raise PlanningError(
+            f"joint_names must be a list of strings or None, got {joint_names!r}"
+        )
+
+
 def shortest_duration(q_via: ArrayLike, limits: Limits, boundary: Boundary | None = None
                       ) -> float:
     """A lower bound of the total time T [s] of any plan through ``q_via`` within ``limits``.
@@ -431,17 +462,18 @@ def plan_joints(
                   default_method=DEFAULT_METHOD, default_spline="quintic",
                   default_limit_mode=DEFAULT_LIMIT_MODE)
     method, spline, limit_mode = cfg.method, cfg.spline, cfg.limit_mode
-    if spline not in SPLINES:
+    if not isinstance(spline, str) or spline not in SPLINES:
         raise PlanningError(f"spline must be one of {sorted(SPLINES)}, got {spline!r}")
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise PlanningError(f"method must be one of {METHODS}, got {method!r}")
-    if limit_mode not in LIMIT_MODES:
+    if not isinstance(limit_mode, str) or limit_mode not in LIMIT_MODES:
         raise PlanningError(f"limit_mode must be one of {LIMIT_MODES}, got {limit_mode!r}")
-    q = np.asarray(q_via, dtype=float)
+    q = float_array(q_via, "q_via", PlanningError)
     if q.ndim != 2 or q.shape[0] < 2:
         raise PlanningError(f"q_via must have shape (n_via >= 2, n_joints), got {q.shape}")
-    if not np.all(np.isfinite(q)):
-        raise PlanningError("q_via holds NaN or inf")
+    _check_plan_arguments(limits, boundary, joint_names)
+    if upper is not None:
+        upper = float_array(upper, "upper", PlanningError, ndim=1)
     if boundary is not None and boundary.is_rest:
         # All zero. Not "at rest in what the form honours": the paper's cubic must see (and
         # refuse) non-zero end accelerations it cannot meet, not have them dropped.

@@ -125,6 +125,8 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         OutputError: the folder is missing or not writable, the path is a folder, or the
             writer raised.
     """
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise OutputError(f"the path must be a str or os.PathLike, got {type(path).__name__}")
     target = Path(path)
     _check_target(target)
     try:

@@ -45,13 +45,12 @@ def write_csv(
     Raises:
         OutputError: the file cannot be written (nothing is left behind).
     """
-    target = Path(path)
-    with atomic_path(target) as temp, open(temp, "w", encoding="utf-8", newline="") as handle:
+    with atomic_path(path) as temp, open(temp, "w", encoding="utf-8", newline="") as handle:
         csv.writer(handle, lineterminator="\n").writerow(header)
         for text in blocks:
             handle.write(text)
             del text  # before the next block is built: one block in memory at a time
-    return target
+    return Path(path)
 
 
 def write_json(
@@ -74,6 +73,8 @@ def write_json(
         OutputError: a NaN or infinity, a placeholder missing from the skeleton, or the
             file cannot be written (nothing is left behind).
     """
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise OutputError(f"the path must be a str or os.PathLike, got {type(path).__name__}")
     target = Path(path)
     try:
         text = json.dumps(skeleton, allow_nan=False)

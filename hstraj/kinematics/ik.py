@@ -37,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from hstraj.checks import float_array
 from hstraj.errors import IKError, RobotError
 from hstraj.kinematics.robot import Robot
 
@@ -66,8 +67,8 @@ def pose_from_xyz_rpy(xyz: ArrayLike, rpy: ArrayLike) -> FloatArray:
     Raises:
         RobotError: shapes do not match or values are not finite.
     """
-    p = np.asarray(xyz, dtype=float)
-    a = np.asarray(rpy, dtype=float)
+    p = float_array(xyz, "xyz", RobotError, finite=False)
+    a = float_array(rpy, "rpy", RobotError, finite=False)
     if p.shape != a.shape or p.shape[-1:] != (3,) or p.ndim > 2:
         raise RobotError(f"xyz and rpy must both be (3,) or (N, 3); got {p.shape} and {a.shape}")
     if not (np.all(np.isfinite(p)) and np.all(np.isfinite(a))):
@@ -205,7 +206,7 @@ class _Solver:
 
 
 def _check_poses(poses: ArrayLike) -> FloatArray:
-    arr = np.asarray(poses, dtype=float)
+    arr = float_array(poses, "poses", RobotError, finite=False)
     if arr.shape == (4, 4):
         arr = arr[None]
     if arr.ndim != 3 or arr.shape[1:] != (4, 4) or arr.shape[0] == 0:
@@ -258,8 +259,10 @@ def solve_ik(
         RobotError: malformed poses, seed or options.
     """
     start_time = time.perf_counter()
+    if not isinstance(robot, Robot):
+        raise RobotError(f"robot must be a hstraj.Robot (load_robot), got {type(robot).__name__}")
     targets = _check_poses(poses)
-    q_seed = np.asarray(seed, dtype=float)
+    q_seed = float_array(seed, "seed", RobotError, finite=False)
     if q_seed.shape != (robot.n_joints,) or not np.all(np.isfinite(q_seed)):
         raise RobotError(
             f"seed must be {robot.n_joints} finite joint positions (one per planned joint), "

@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from hstraj.checks import float_array
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
 from hstraj.kinematics.example_robots import example_robot_urdf
 from hstraj.kinematics.mimic import Mimic, Mimics, mimic_table
@@ -199,7 +200,7 @@ class Robot:
 
     def full_configurations(self, q: ArrayLike) -> FloatArray:
         """Full configurations (N, nq) of planned positions ``q`` (N, n_joints), others neutral."""
-        qs = np.asarray(q, dtype=float)
+        qs = float_array(q, "q", RobotError)
         if qs.ndim != 2 or qs.shape[1] != self.n_joints:
             raise RobotError(f"q must have shape (N, {self.n_joints}), got {qs.shape}")
         full = np.repeat(self._neutral[None, :], qs.shape[0], axis=0)
@@ -226,7 +227,7 @@ class Robot:
         return self._urdf_text
 
     def _check_q(self, q: ArrayLike) -> FloatArray:
-        arr = np.asarray(q, dtype=float)
+        arr = float_array(q, "q", RobotError, finite=False)
         if arr.shape != (self.n_joints,):
             raise RobotError(
                 f"q must have shape ({self.n_joints},), one value per planned joint; "
@@ -252,7 +253,7 @@ class Robot:
 
     def tip_positions(self, q: ArrayLike) -> FloatArray:
         """Tip positions in the base frame (N, 3) [m] of configurations ``q`` (N, n_joints)."""
-        qs = np.asarray(q, dtype=float)
+        qs = float_array(q, "q", RobotError)
         if qs.ndim != 2 or qs.shape[1] != self.n_joints:
             raise RobotError(f"q must have shape (N, {self.n_joints}), got {qs.shape}")
         out = np.empty((qs.shape[0], 3))
@@ -336,6 +337,11 @@ def _planned_joints(
     else:
         if isinstance(joint_names, str):
             raise RobotError("joint_names must be a list of names, not one string")
+        if not isinstance(joint_names, (list, tuple)) or not all(
+            isinstance(n, str) for n in joint_names
+        ):
+            raise RobotError(f"joint_names must be a list of joint-name strings, got "
+                             f"{joint_names!r}")
         names = list(joint_names)
         if not names:
             raise RobotError("joint_names is empty; name at least one joint, or pass None")
@@ -408,6 +414,14 @@ def load_robot(
         JointNotFound: a joint name is not in the model (the error lists the joints).
         FrameNotFound: a frame name is not in the model (the error lists the frames).
     """
+    if isinstance(source, bool) or not isinstance(source, (str, os.PathLike)):
+        raise RobotError(
+            f"source must be a URDF path or 'example-robot-data:NAME', got "
+            f"{type(source).__name__}"
+        )
+    for label, frame in (("base_frame", base_frame), ("tip_frame", tip_frame)):
+        if frame is not None and not isinstance(frame, str):
+            raise RobotError(f"{label} must be a frame name (str) or None, got {frame!r}")
     text_source = os.fspath(source)
     extra_dirs: list[Path] = []
     if text_source.startswith(ERD_PREFIX):

@@ -22,6 +22,7 @@ import numpy as np
 import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
+from hstraj.checks import float_array
 from hstraj.errors import SplineError
 from hstraj.timing.limits import Boundary
 
@@ -48,10 +49,7 @@ def _check_degree(degree: int) -> int:
 
 
 def _check_q_via(q_via: ArrayLike) -> FloatArray:
-    try:
-        q = np.array(q_via, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise SplineError(f"q_via must be a numeric array (n_via, n_joints): {exc}") from exc
+    q = float_array(q_via, "q_via", SplineError, finite=False)
     if q.ndim == 1:
         raise SplineError(
             f"q_via must have shape (n_via, n_joints), got {q.shape}; for one joint pass "
@@ -95,10 +93,10 @@ def _intervals_ok(dt: list[float]) -> bool:
 
 def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
     """Return dt as (B, m) float; raise on bad shape, non-finite or non-positive values."""
-    try:
-        arr = np.asarray(dt, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise SplineError(f"dt must be a numeric array of interval durations: {exc}") from exc
+    arr: FloatArray = (
+        dt if isinstance(dt, np.ndarray) and dt.dtype == np.float64  # a batch: O(1) check
+        else float_array(dt, "dt", SplineError, finite=False)
+    )
     want = f"(B, {m})" if batched else f"({m},)"
     if arr.ndim != (2 if batched else 1) or arr.shape[-1] != m or arr.size == 0:
         raise SplineError(

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hstraj.checks import float_array
 from hstraj.errors import LimitError
 
 #: How far a position may lie outside its joint range and still count as inside [rad] or
@@ -250,10 +251,7 @@ def root(x: FloatArray, k: int) -> FloatArray:
 
 def joint_vector(value: ArrayLike, name: str, *, positive: bool) -> FloatArray:
     """A read-only per-joint vector (n,); `LimitError` naming ``name`` if it is not one."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise LimitError(f"{name} must be a list of numbers, one per joint") from None
+    arr = float_array(value, name, LimitError, finite=False)
     if arr.ndim != 1 or arr.shape[0] < 1:
         raise LimitError(f"{name} must have shape (n_joints,), got {arr.shape}")
     if positive:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hstraj.checks import float_array
 from hstraj.errors import LimitError
 from hstraj.timing.constraints import (
     POSITION_TOL as POSITION_TOL,  # re-exported: the position tolerance of the limits
@@ -30,10 +31,7 @@ FloatArray = NDArray[np.float64]
 
 def _vector(value: ArrayLike, name: str, n: int | None, *, positive: bool) -> FloatArray:
     """A read-only (n,) copy of ``value``; `LimitError` naming ``name`` if it is not one."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise LimitError(f"{name} must be a list of numbers, one per joint") from None
+    arr = float_array(value, name, LimitError, finite=False)
     if arr.ndim != 1 or (n is not None and arr.shape[0] != n):
         want = f"({n},)" if n is not None else "a 1-D list"
         raise LimitError(f"{name} must have shape {want}, got {arr.shape}")
@@ -70,14 +68,15 @@ class Limits:
     torque: FloatArray | None = None
 
     def __post_init__(self) -> None:
-        n = np.asarray(self.velocity).shape[0] if np.ndim(self.velocity) == 1 else None
-        object.__setattr__(self, "velocity", _vector(self.velocity, "velocity", n, positive=True))
+        velocity = _vector(self.velocity, "velocity", None, positive=True)
+        n = int(velocity.shape[0])
+        object.__setattr__(self, "velocity", velocity)
         for name in ("acceleration", "jerk"):
             object.__setattr__(self, name, _vector(getattr(self, name), name, n, positive=True))
         for name in ("position_lower", "position_upper"):
             value = getattr(self, name)
             if value is not None:
-                arr = np.asarray(value, dtype=float)
+                arr = float_array(value, name, LimitError, finite=False)
                 if arr.shape != (n,) or np.any(np.isnan(arr)):
                     raise LimitError(f"{name} must have shape ({n},) without NaN")
                 arr = arr.copy()
@@ -153,7 +152,8 @@ class Boundary:
     end_acceleration: FloatArray = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        n = int(np.asarray(self.start_velocity).size)
+        start = _vector(self.start_velocity, "start_velocity", None, positive=False)
+        n = int(start.shape[0])
         for name in ("start_acceleration", "end_acceleration"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(n))
