@@ -300,7 +300,10 @@ class Trajectory:
         """
         if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < 0:
             raise TrajectoryError(f"order must be a non-negative integer, got {order!r}")
-        raw = np.asarray(t)
+        try:
+            raw = np.asarray(t)
+        except (TypeError, ValueError):  # a ragged list
+            raise TrajectoryError("t must be a time or a 1-D array of times [s]") from None
         if raw.dtype.kind not in "iuf":  # no strings, booleans, complex, objects
             raise TrajectoryError(
                 f"t must be a time or an array of times [s], got {raw.dtype.name} values"

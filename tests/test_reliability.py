@@ -108,8 +108,7 @@ def test_a_folder_holds_one_runs_files(
     doc = json.loads((out / "result.json").read_text())
     spline = second[second.index("--spline") + 1] if "--spline" in second else "quintic"
     assert doc["spline"] == spline
-    assert json.loads((out / "trajectory.json").read_text())["hstraj"]["degree"] == (
-        3 if spline == "cubic" else 5)
+    assert doc["trajectory"]["degree"] == (3 if spline == "cubic" else 5)
 
 
 def _files_of_first(first: list[str]) -> list[str]:
@@ -152,9 +151,13 @@ def test_concurrent_runs_leave_one_runs_files(tmp_path: Path) -> None:
     ]
     assert [p.wait(timeout=300) for p in procs] == [0, 0, 0, 0]
     assert _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
-    spline = json.loads((out / "result.json").read_text())["spline"]
-    degree = json.loads((out / "trajectory.json").read_text())["hstraj"]["degree"]
-    assert degree == (3 if spline == "cubic" else 5)
+    doc = json.loads((out / "result.json").read_text())
+    # the samples are of the same run as result.json: compare their first moving rows
+    points = json.loads((out / "trajectory.json").read_text())["points"]
+    csv_rows = (out / "trajectory.csv").read_text().splitlines()[1:]
+    samples = doc["trajectory"]["samples"]  # cubic and quintic runs differ in T, so in count
+    assert len(points) == len(csv_rows) == samples["count"]
+    assert float(csv_rows[-1].split(",")[0]) == samples["last_time"]
 
 
 # -- 6. huge inputs and non-regular files --------------------------------------------------
