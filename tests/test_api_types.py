@@ -19,6 +19,7 @@ traceback, and a failed run leaves no file.
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -157,7 +158,8 @@ def _entry_points(tmp: Path) -> list[tuple[str, Callable[..., object], dict[str,
     ]
 
 
-def test_fuzz_public_entry_points(tmp_path: Path) -> None:
+def test_fuzz_public_entry_points(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)  # junk such as path="abc" is a valid relative file name
     leaks = []
     for label, func, good in _entry_points(tmp_path):
         for key in good:
@@ -188,7 +190,7 @@ OPTIONS: list[tuple[str, list[str]]] = [
     ("--limit-mode", ["scaled", "penalty", "x"]),
     ("--rate", ["10", "250", *NUMBERS]),
     ("--out", ["{tmp}/out", "{tmp}/" + "z" * 300, "/proc", "{tmp}/case.toml", "{tmp}/o/../o2",
-               "", "/dev/null"]),
+               "{tmp}/.", "/dev/null", "rel/out"]),
 ]
 FLAGS = ["--no-html", "--no-plots", "--quiet", "--polish", "--bogus", "-x"]
 
@@ -223,15 +225,22 @@ def test_fuzz_command_line(argv: list[str], tmp_path_factory: pytest.TempPathFac
                 args[k] = "400"
         except ValueError:
             pass
+    before = _tree(tmp)
+    cwd = os.getcwd()
+    os.chdir(tmp)  # a relative --out lands in tmp, never in the repository
     try:
         code = main(args)
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        os.chdir(cwd)
     err = capsys.readouterr().err
     assert code in (0, 1, 2), (args, code, err)
     assert "Traceback" not in err and "internal error" not in err, (args, err)
     if code == 2:
         assert len(err.strip().splitlines()) == 1, (args, err)
-        out = Path(args[args.index("--out") + 1]) if "--out" in args else None
-        if out is not None and out.is_dir() and out != Path("/proc"):
-            assert not [p for p in out.rglob("*") if p.is_file()], (args, err)
+        assert _tree(tmp) == before, (args, err)  # a failed run leaves no file anywhere
+
+
+def _tree(folder: Path) -> set[str]:
+    return {str(p) for p in folder.rglob("*") if p.is_file()}
