@@ -76,11 +76,11 @@ def float_array(
     """
     why = _refused(value)
     if why is not None:
-        raise error(f"{name} {why}; give real numbers")
+        raise error(f"{name} {why}; give numeric values (real numbers)")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError, OverflowError):
-        raise error(f"{name} is not a regular array of numbers (a ragged list?)") from None
+        raise error(f"{name} is not a regular numeric array (a ragged list?)") from None
     if ndim is not None and arr.ndim != ndim:
         raise error(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
     if finite and not np.all(np.isfinite(arr)):
