@@ -511,8 +511,10 @@ def test_a_signal_at_start_up_is_at_most_one_line(delay: float, tmp_path: Path) 
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    if "init_import_site" in err:  # Python's own start-up, before any line of hstraj ran
-        assert str(Path(hstraj.__file__).parent) not in err, err
+    if "Traceback" in err and str(Path(hstraj.__file__).parent) not in err:
+        # Python's own start-up (site, .pth files), before any line of hstraj ran: its
+        # messages are not ours to shape
+        assert proc.returncode != 0, err
         return
     assert "Traceback" not in err, err
     assert len(err.strip().splitlines()) <= 1, err
