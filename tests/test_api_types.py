@@ -78,7 +78,7 @@ HOLES: list[tuple[str, Callable[[], object], str]] = [
      "max_evals"),
     ("seed 'x'", lambda: hstraj.plan_joints(Q, LIM, method="hs", seed="x"), "seed"),  # type: ignore[arg-type]
     ("seed 1.5", lambda: hstraj.plan_joints(Q, LIM, method="hs", seed=1.5), "seed"),  # type: ignore[arg-type]
-    ("method None", lambda: hstraj.plan_joints(Q, LIM, method=None), "method"),  # type: ignore[arg-type]
+    ("method 3", lambda: hstraj.plan_joints(Q, LIM, method=3), "method"),  # type: ignore[arg-type]
     ("spline 5", lambda: hstraj.plan_joints(Q, LIM, spline=5), "spline"),  # type: ignore[arg-type]
     ("upper strings", lambda: hstraj.plan_joints(Q, LIM, upper=["a", "b"]), "upper"),
     ("x0 complex", lambda: hstraj.plan_joints(Q, LIM, method="sqp", x0=[1j, 1j]), "x0"),
