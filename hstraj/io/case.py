@@ -14,7 +14,7 @@ import math
 import os
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -137,58 +137,14 @@ class Case:
     def with_linear_joints(self, linear: Sequence[bool]) -> Case:
         """This case with the entries of prismatic joints taken as written, in metres.
 
-        ``angle_unit`` applies to angles only. The parser cannot know which joints are
-        prismatic (the URDF says), so it converts every per-joint entry; once the robot
-        is known, this puts the prismatic joints' entries (via points, limits, boundary,
-        IK seed, position overrides) back to the file's values [m, m/s, m/s^2, m/s^3].
-        Idempotent; a case in radians, or without prismatic joints, is returned as it is.
+        ``angle_unit`` applies to angles only; see `hstraj.io.case_units.with_linear_joints`.
 
         Args:
             linear: one flag per planned joint, True for a prismatic joint.
         """
-        mask = np.asarray(linear, dtype=bool).reshape(-1)
-        if self.angle_unit != "deg" or not mask.any() or not self.file_values:
-            return self
+        from hstraj.io.case_units import with_linear_joints
 
-        def fix(vec: FloatArray | None, key: str) -> FloatArray | None:
-            raw = self.file_values.get(key)
-            if vec is None or raw is None or raw.shape != vec.shape or vec.ndim != 1:
-                return vec
-            if raw.shape != mask.shape:
-                return vec  # another number of joints: the planner reports the mismatch
-            out = np.array(vec, dtype=float)
-            out[mask] = raw[mask]
-            return out
-
-        via_q = self.via_q
-        if via_q is not None:
-            rows = [fix(row, f"via_points[{i}].q") for i, row in enumerate(via_q)]
-            via_q = np.array(rows, dtype=float)
-        boundary = self.boundary
-        if boundary is not None:
-            keys = ("start_velocity", "end_velocity", "start_acceleration", "end_acceleration")
-            fixed = [fix(getattr(boundary, k), f"boundary.{k}") for k in keys]
-            boundary = Boundary(*(v if v is not None else getattr(boundary, k)
-                                  for v, k in zip(fixed, keys, strict=True)))
-        robot = replace(
-            self.robot,
-            position_lower=fix(self.robot.position_lower, "robot.joint_limits.lower"),
-            position_upper=fix(self.robot.position_upper, "robot.joint_limits.upper"),
-            max_velocity=fix(self.robot.max_velocity, "robot.joint_limits.max_velocity"),
-        )
-        acceleration = fix(self.acceleration, "limits.acceleration")
-        jerk = fix(self.jerk, "limits.jerk")
-        return replace(
-            self,
-            robot=robot,
-            velocity=fix(self.velocity, "limits.velocity"),
-            acceleration=self.acceleration if acceleration is None else acceleration,
-            jerk=self.jerk if jerk is None else jerk,
-            boundary=boundary,
-            ik_seed=fix(self.ik_seed, "ik.seed"),
-            via_q=via_q,
-            file_values={},  # done: a second call changes nothing
-        )
+        return with_linear_joints(self, linear)
 
     @property
     def n_via(self) -> int:
