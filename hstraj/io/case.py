@@ -135,13 +135,7 @@ class Case:
     file_values: dict[str, FloatArray] = field(default_factory=dict, repr=False)
 
     def with_linear_joints(self, linear: Sequence[bool]) -> Case:
-        """This case with the entries of prismatic joints taken as written, in metres.
-
-        ``angle_unit`` applies to angles only; see `hstraj.io.case_units.with_linear_joints`.
-
-        Args:
-            linear: one flag per planned joint, True for a prismatic joint.
-        """
+        """This case with prismatic joints' entries as written, in metres (`io.case_units`)."""
         from hstraj.io.case_units import with_linear_joints
 
         return with_linear_joints(self, linear)
@@ -473,14 +467,11 @@ def _resolve_urdf(urdf: str, file: Path | None, p: _Parser) -> str:
         try:
             if c.is_file():
                 return str(c.resolve())
-            special = c.exists() and not c.is_dir()  # a FIFO, a device: never read it
+            special = c.exists() and not c.is_dir()
         except (OSError, ValueError):  # a name too long for the file system, a NUL byte
             continue
-        if special:
-            raise p.error(
-                f"'{c}' is not a regular file (a FIFO or a device); give a URDF file",
-                "robot.urdf",
-            )
+        if special:  # a FIFO, a device: never read it (it may hang)
+            raise p.error(f"'{c}' is not a regular file (a FIFO or a device)", "robot.urdf")
     tried = ", ".join(str(c) for c in candidates)
     raise p.error(
         f"URDF file not found (tried {tried}); give a path relative to the case file or the "
@@ -605,6 +596,5 @@ class _Parser:
         if positive and np.any(vec <= 0):
             bad = [int(i) for i in np.flatnonzero(vec <= 0)]
             raise self.error(f"must be > 0 for every joint; entries {bad} are not", full)
-        vec.setflags(write=False)
         self.raw[full] = vec  # as written: prismatic joints' entries are metres
         return vec * scale
