@@ -82,8 +82,8 @@ MIXED_RUNS = [
     # first run's options, second run's options, files the folder must hold afterwards
     (["--spline", "quintic"], ["--spline", "cubic", "--no-plots"],
      ["animation.html", "result.json", "trajectory.csv", "trajectory.json"]),
-    (["--spline", "quintic"], ["--spline", "cubic", "--no-html"],
-     ["profiles.png", "profiles.svg", "result.json", "trajectory.csv", "trajectory.json"]),
+    (["--spline", "quintic", "--svg"], ["--spline", "cubic", "--no-html"],
+     ["profiles.png", "result.json", "trajectory.csv", "trajectory.json"]),
     (["--no-plots"], ["--no-plots", "--no-html"],
      ["result.json", "trajectory.csv", "trajectory.json"]),
 ]
@@ -114,7 +114,7 @@ def test_a_folder_holds_one_runs_files(
 def _files_of_first(first: list[str]) -> list[str]:
     names = ["result.json", "trajectory.csv", "trajectory.json"]
     if "--no-plots" not in first:
-        names += ["profiles.png", "profiles.svg"]
+        names += ["profiles.png", "profiles.svg"] if "--svg" in first else ["profiles.png"]
     if "--no-html" not in first:
         names.append("animation.html")
     return names
