@@ -37,9 +37,6 @@ from hstraj.optimize.harmony import HarmonyOptions
 
 from .urdf_text import J, joint_case, write_robot
 
-# Removed class by class as the fixes of issue 13 land.
-PENDING = pytest.mark.skip(reason="issue 13: fix not landed yet")
-
 Q = [[0.0, 0.0], [1.0, 0.5], [0.0, 1.0]]
 LIM = hstraj.Limits([1.0, 1.0], [1.0, 1.0], [1.0, 1.0])
 ONES = [1.0, 1.0]

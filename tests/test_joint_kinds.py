@@ -34,9 +34,6 @@ from hstraj.errors import RobotError
 from .test_animation import _commands
 from .urdf_text import LINK, J, chain_urdf, joint_case, write_robot
 
-# Removed class by class as the fixes of issue 13 land.
-PENDING = pytest.mark.skip(reason="issue 13: fix not landed yet")
-
 FAST = ["--max-evals", "60", "--quiet"]
 MIXED = [
     J("shoulder", "revolute", -2.5, 2.5, 2.0),

@@ -40,9 +40,6 @@ from hstraj.errors import CaseError, HstrajError, RobotError
 
 from .urdf_text import J, chain_urdf, joint_case, write_robot
 
-# Removed class by class as the fixes of issue 13 land.
-PENDING = pytest.mark.skip(reason="issue 13: fix not landed yet")
-
 ARM = [J("a", "revolute", -2.0, 2.0), J("b", "revolute", -2.0, 2.0)]
 Q = [[0.0, 0.0], [0.8, -0.5], [1.2, 0.4]]
 FAST = ["--max-evals", "60", "--quiet"]
