@@ -18,26 +18,36 @@ them are first used.
 
 from __future__ import annotations
 
-import logging
+# `python -m hstraj` and the `hstraj` script run this file before any line of the command
+# line: an interrupt here is the command line's one line too (a library import re-raises).
+try:
+    import logging
 
-from hstraj._version import __version__
-from hstraj.errors import (
-    ArgumentError,
-    CaseError,
-    FrameNotFound,
-    HstrajError,
-    IKError,
-    JointNotFound,
-    LimitError,
-    OutputError,
-    PlanningError,
-    RobotError,
-    SplineError,
-    TrajectoryError,
-)
+    from hstraj._version import __version__
+    from hstraj.errors import (
+        ArgumentError,
+        CaseError,
+        FrameNotFound,
+        HstrajError,
+        IKError,
+        JointNotFound,
+        LimitError,
+        OutputError,
+        PlanningError,
+        RobotError,
+        SplineError,
+        TrajectoryError,
+    )
 
-# The library logs to "hstraj.*" and leaves the handlers to the application (hstraj.logs).
-logging.getLogger("hstraj").addHandler(logging.NullHandler())
+    # The library logs to "hstraj.*" and leaves the handlers to the application (hstraj.logs).
+    logging.getLogger("hstraj").addHandler(logging.NullHandler())
+except KeyboardInterrupt:  # pragma: no cover - depends on when the signal lands
+    import sys
+
+    if sys.argv[:1] == ["-m"] or sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1] == "hstraj":
+        sys.stderr.write("hstraj: interrupted; no partial file was left behind\n")
+        raise SystemExit(130) from None
+    raise
 
 # Not typing.TYPE_CHECKING: importing typing costs milliseconds of start-up during which an
 # interrupt would escape the command line's clean-error path (mypy knows this name).

@@ -181,8 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args: argparse.Namespace | None = None
-    previous = _on_sigterm()
-    try:
+    previous = None
+    try:  # the SIGTERM handler too is set inside, so that any interrupt is one line
+        previous = _on_sigterm()
         args = build_parser().parse_args(argv)
         from hstraj.logs import configure_cli_logging
 

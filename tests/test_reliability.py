@@ -500,25 +500,34 @@ def test_a_signal_during_planning_is_one_line(sig: int, code: int, tmp_path: Pat
     assert not out.exists() or _files(out) == []
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known gap (issue 13 item 9, left open): a SIGINT that lands while hstraj/__init__ "
-    "imports logging, or before cli.main installs its SIGTERM handler, still prints Python's "
-    "traceback; seen in 2 of 6 delays on the final CI check, so the timing decides",
+SCRIPT = Path(sys.executable).with_name("hstraj")  # the console script pip installed
+
+
+@pytest.mark.parametrize(
+    ("command", "sig", "delay"),
+    [("module", signal.SIGINT, d) for d in (0.0, 0.005, 0.01, 0.02, 0.03, 0.045, 0.06, 0.08,
+                                             0.1, 0.15, 0.2)]
+    + [("script", signal.SIGINT, d) for d in (0.0, 0.01, 0.03, 0.06, 0.1)]
+    + [("module", signal.SIGTERM, d) for d in (0.0, 0.02, 0.05, 0.1)],
 )
-@pytest.mark.parametrize("delay", [0.0, 0.01, 0.03, 0.06, 0.1, 0.2])
-def test_a_signal_at_start_up_is_at_most_one_line(delay: float, tmp_path: Path) -> None:
+def test_a_signal_at_start_up_is_at_most_one_line(command: str, sig: signal.Signals, delay: float,
+                                                  tmp_path: Path) -> None:
+    if command == "script" and not SCRIPT.exists():
+        pytest.skip(f"no console script at {SCRIPT} (hstraj not pip-installed here)")
     case = _case(tmp_path)
-    proc = subprocess.Popen([*PY, "plan", str(case), "--out", str(tmp_path / "out"), *FAST],
+    argv = PY if command == "module" else [str(SCRIPT)]
+    proc = subprocess.Popen([*argv, "plan", str(case), "--out", str(tmp_path / "out"), *FAST],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     if "Traceback" in err and str(Path(hstraj.__file__).parent) not in err:
-        # Python's own start-up (site, .pth files), before any line of hstraj ran: its
-        # messages are not ours to shape
+        # Python's own start-up (site, .pth files, runpy finding the package), before any
+        # line of hstraj ran: its messages are not ours to shape
         assert proc.returncode != 0, err
         return
     assert "Traceback" not in err, err
     assert len(err.strip().splitlines()) <= 1, err
-    assert proc.returncode in (0, 130, -signal.SIGINT), err
+    # SIGTERM before the handler is set ends the process silently (-15), which is clean too
+    assert proc.returncode in (0, 130, 143, -signal.SIGINT, -signal.SIGTERM), err
+    assert not (tmp_path / "out").exists() or proc.returncode == 0 or _files(tmp_path / "out") == []
