@@ -99,6 +99,23 @@ class PlanningError(HstrajError):
     """Planning was asked with options that cannot work (unknown method, bad budget, ...)."""
 
 
+class BudgetError(PlanningError, ArgumentError):
+    """An evaluation budget ``max_evals`` below the least a method must spend.
+
+    ``max_evals`` caps every evaluation of a plan, the problem's set-up included, so a
+    budget smaller than that set-up plus the method's own minimum is refused, not overspent.
+
+    Attributes:
+        max_evals: the budget given.
+        minimum: the smallest budget the method takes on this problem.
+    """
+
+    def __init__(self, message: str, *, max_evals: int, minimum: int) -> None:
+        self.max_evals = max_evals
+        self.minimum = minimum
+        super().__init__(message)
+
+
 class OutputError(HstrajError):
     """An output (CSV, JSON, plot, HTML) cannot be written."""
 

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.checks import float_array, optional_positive_float, positive_int
-from hstraj.errors import PlanningError, SplineError
+from hstraj.errors import BudgetError, PlanningError, SplineError
 from hstraj.optimize.base import Status
 from hstraj.optimize.harmony import HarmonyOptions, harmony_search
 from hstraj.optimize.sqp import SQPOptions, sqp
@@ -43,7 +43,11 @@ PAPER_SQP_START = 2.0
 
 @dataclass(frozen=True)
 class Run:
-    """What every method is given besides the problem and its options."""
+    """What every method is given besides the problem and its options.
+
+    ``max_evals`` is the method's share of the budget: the caller's less the problem's
+    set-up (``setup``); ``base`` is ``problem.evaluations`` when the method started.
+    """
 
     seed: int | None
     max_evals: int
@@ -52,6 +56,19 @@ class Run:
     callback: Callable[[Any], None] | None
     polish: bool
     max_iter: int | None = None  # NI of a harmony search; None: its options' max_iter
+    setup: int = 0
+    base: int = 0
+
+    def refuse(self, method: str, need: int, what: str) -> BudgetError:
+        """The error for a method share below ``need``: names the whole budget's minimum."""
+        given, minimum = self.max_evals + self.setup, need + self.setup
+        setup = (f"{self.setup} set up the problem's default upper bounds, " if self.setup
+                 else "")
+        return BudgetError(
+            f"max_evals={given} is below the {minimum} evaluations {method} needs here "
+            f"({setup}{what}); raise max_evals to at least {minimum}",
+            max_evals=given, minimum=minimum,
+        )
 
 
 @dataclass(frozen=True)
@@ -89,6 +106,8 @@ def _start(problem: TimingProblem, x0: FloatArray | None, default: FloatArray) -
 
 
 def _run_tsqp(problem: TimingProblem, opts: TSQPOptions, run: Run) -> Ran:
+    if run.max_evals < 1:
+        raise run.refuse("tsqp", 1, "1 for the search")
     if not problem.rest_to_rest:
         ran = _run_sqp(problem, SQPOptions(), run)
         return replace(ran, note="tsqp needs rest-to-rest boundaries; the paper's SQP ran instead")
@@ -100,6 +119,8 @@ def _run_tsqp(problem: TimingProblem, opts: TSQPOptions, run: Run) -> Ran:
 
 
 def _run_sqp(problem: TimingProblem, opts: SQPOptions, run: Run) -> Ran:
+    if run.max_evals < 1:
+        raise run.refuse("sqp", 1, "1 for the search")
     start = _start(problem, run.x0, np.full(problem.n_vars, PAPER_SQP_START))
     opt = sqp(
         lambda x: float(np.sum(x)), start, problem.bounds, constraints=problem.constraints,
@@ -113,16 +134,21 @@ def _harmony(variant: str) -> Callable[[TimingProblem, HarmonyOptions, Run], Ran
     def run_harmony(problem: TimingProblem, opts: HarmonyOptions, run: Run) -> Ran:
         # With polish, keep part of the budget for the exact local finish. Two budgets: NI
         # improvisations (the IHS schedule's clock) and the evaluation cap.
-        reserve = min(run.max_evals // 4, 40 * (problem.n_vars + 1)) if run.polish else 0
-        if run.max_evals - reserve < 2 * opts.hms:  # never spend more than was given
-            raise PlanningError(
-                f"max_evals={run.max_evals} is below the {2 * opts.hms + reserve} evaluations "
-                f"{variant} needs (twice its harmony memory, hms={opts.hms}"
-                + (f", plus {reserve} kept for the polish" if reserve else "")
-                + "); raise max_evals or lower hms"
+        # "scaled" mode: the best shape costs one more evaluation to become intervals.
+        final = 1 if problem.limit_mode == "scaled" else 0
+        need = 2 * opts.hms + final
+        if run.max_evals < need:  # never spend more than was given
+            raise run.refuse(
+                variant, need, f"{2 * opts.hms} for twice its harmony memory, hms={opts.hms}"
+                + (", 1 to scale its best shape into intervals" if final else "")
+                + "; or lower hms",
             )
+        # The polish's share comes out of what the search can spare beyond its minimum
+        # (none: no polish), so the minimum budget does not depend on polish.
+        reserve = min(run.max_evals // 4, 40 * (problem.n_vars + 1), run.max_evals - need
+                      ) if run.polish else 0
         ni = opts.max_iter if run.max_iter is None else int(run.max_iter)
-        opts = replace(opts, max_evals=int(run.max_evals - reserve),
+        opts = replace(opts, max_evals=int(run.max_evals - reserve - final),
                        max_iter=ni, stop_below=run.stop_below)
         # Penalty mode: the penalised value says whether a candidate is feasible, so a
         # line-search trial point costs one evaluation (no feasible() call before it).
@@ -134,12 +160,12 @@ def _harmony(variant: str) -> Callable[[TimingProblem, HarmonyOptions, Run], Ran
             batch_func=problem.objective, callback=run.callback,
         )
         dt = problem.to_intervals(opt.x)
-        if not (run.polish and problem.limit_mode == "scaled"
-                and problem.evaluations < run.max_evals):
+        left = run.max_evals - (problem.evaluations - run.base)
+        if not (run.polish and problem.limit_mode == "scaled" and left > 0):
             return Ran(opt, dt, variant)
         # Finish the global search with the exact local method from its best point.
         fine = time_scaled_sqp(
-            problem, dt, max_evals=run.max_evals - problem.evaluations,
+            problem, dt, max_evals=left,
             stop_below=run.stop_below, callback=run.callback,
         )
         if fine.success and fine.fun < dt.sum():
@@ -186,7 +212,13 @@ def solve(
         options: the method's options (`TSQPOptions`, `HarmonyOptions` or `SQPOptions`, see
             ``METHODS[method].options``); None for its defaults (or the preset's).
         seed: seed of the optimizer's random numbers (same seed, same result).
-        max_evals: budget of candidate evaluations (a cap).
+        max_evals: budget of candidate evaluations, a cap on ``result.evaluations``: the
+            problem's set-up (``problem.setup_evaluations``, its default upper bounds: 2
+            rest to rest) is charged first, the method spends at most the rest. Each method
+            needs a least share: tsqp and sqp 1; a harmony search twice its memory (2 hms),
+            plus 1 in "scaled" mode (its best shape made intervals); with polish, tsqp's
+            share, ``min(share // 4, 40 (m + 1))``, is taken from what lies beyond that
+            minimum. A smaller budget raises `BudgetError` naming the minimum.
         max_iter: improvisations NI of a harmony search, the clock of the IHS schedule;
             None: ``options.max_iter``, else what max_evals pays for at one evaluation each.
         stop_below: stop as soon as the best total time is below this [s].
@@ -206,6 +238,7 @@ def solve(
     Raises:
         PlanningError: unknown method or preset, a method the preset does not cover, options
             of the wrong class, bad budget or start.
+        BudgetError: (a PlanningError and an ArgumentError) max_evals below the minimum.
     """
     if not isinstance(problem, TimingProblem):
         raise PlanningError(f"solve needs a hstraj.TimingProblem, got {type(problem).__name__}")
@@ -235,15 +268,22 @@ def solve(
     if callback is not None and not callable(callback):
         raise PlanningError(f"callback must be callable or None, got {type(callback).__name__}")
     start = None if x0 is None else float_array(x0, "x0", PlanningError, ndim=1)
-    run = Run(seed, int(max_evals), stop_below, start, callback, bool(polish), max_iter)
+    setup, base = int(problem.setup_evaluations), int(problem.evaluations)
+    run = Run(seed, int(max_evals) - setup, stop_below, start, callback, bool(polish), max_iter,
+              setup=setup, base=base)
     begin = time.perf_counter()
     ran = entry.run(problem, options, run)
     wall = time.perf_counter() - begin
+    if setup and int(getattr(ran.opt, "status", -1)) == Status.MAX_EVALS:
+        # The optimizer names its own share; say where the rest of the budget went.
+        ran = replace(ran, note="; ".join(filter(None, [ran.note, (
+            f"the problem's set-up (its default upper bounds) took {setup} of "
+            f"max_evals={max_evals}")])))
     if preset is not None and problem.limit_mode != get_preset(preset).limit_mode:
         ran = replace(ran, note="; ".join(filter(None, [ran.note, (
             f"preset {preset!r} reads the intervals themselves (limit_mode="
             f"{get_preset(preset).limit_mode!r}); this problem's is {problem.limit_mode!r}")])))
-    result = _finish(problem, ran, method, seed, wall)
+    result = _finish(problem, ran, method, seed, wall, setup + problem.evaluations - base)
     return replace(result, preset=preset) if preset is not None else result
 
 
@@ -279,7 +319,8 @@ def _broken_limits(check: Verdict, problem: TimingProblem) -> list[str]:
 
 
 def _finish(
-    problem: TimingProblem, ran: Ran, requested: str, seed: int | None, wall: float
+    problem: TimingProblem, ran: Ran, requested: str, seed: int | None, wall: float,
+    evaluations: int,
 ) -> PlanResult:
     """The exact final check on a spline built afresh, not on the optimizer's numbers."""
     q_via, degree, boundary = problem.q_via, problem.degree, problem.boundary
@@ -344,7 +385,7 @@ def _finish(
         },
         position_range=check.position_range,
         feasible=check.feasible,
-        evaluations=int(problem.evaluations),
+        evaluations=int(evaluations),  # the set-up and this solve's; the verdict is not one
         wall_time=wall,
         history=ran.opt.history,
         joint_names=problem.joint_names,

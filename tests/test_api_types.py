@@ -241,3 +241,88 @@ def test_fuzz_command_line(argv: list[str], tmp_path_factory: pytest.TempPathFac
 
 def _tree(folder: Path) -> set[str]:
     return {str(p) for p in folder.rglob("*") if p.is_file()}
+
+
+# -- max_evals is a cap on every evaluation of a plan ---------------------------------------
+
+BUDGET_Q = [[0.0, 0.0], [1.0, 0.5], [0.0, 1.0], [0.3, 0.2]]
+BUDGET_LIM = hstraj.Limits([1.0, 1.0], [1.0, 1.0], [1.0, 1.0])
+
+
+def _toy_dynamics(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    return 2.0 * qdd + 0.1 * qd  # no gravity: any timing slow enough is within the torque
+
+
+#: Problem kinds whose set-up differs: rest to rest (2 set-up evaluations), a moving end
+#: (penalty mode, the doubling search of the box), upper bounds given (no set-up), a torque
+#: limit (tsqp's dense path on a non-kinematic constraint), a start x0, polish.
+BUDGET_KINDS: dict[str, dict[str, Any]] = {
+    "quintic": {},
+    "cubic": {"spline": "cubic"},
+    "cubic-paper": {"spline": "cubic-paper"},
+    "moving end": {"boundary": hstraj.Boundary([0.0, 0.0], [0.1, 0.0]),
+                   "spline": "quintic"},
+    "upper given": {"upper": [8.0, 8.0, 8.0]},
+    "torque": {"limits": hstraj.Limits([1.0, 1.0], [1.0, 1.0], [1.0, 1.0], torque=[1.5, 1.5]),
+               "inverse_dynamics": _toy_dynamics},
+    "x0": {"x0": [3.0, 3.0, 3.0]},
+    "polish": {"polish": True},
+    "penalty": {"limit_mode": "penalty"},
+}
+
+
+@pytest.mark.parametrize("kind", BUDGET_KINDS)
+@pytest.mark.parametrize("method", ["tsqp", "nhs", "ihs", "hs", "sqp"])
+def test_max_evals_caps_every_evaluation(kind: str, method: str,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """result.evaluations <= max_evals for every budget, set-up included, or a BudgetError.
+
+    The count is checked against an independent one: the candidates that reached the
+    constraints (`TimingProblem.segments`, which every counted entry point calls once per
+    candidate). A refused budget names its minimum, and that minimum plans.
+    """
+    from hstraj.errors import ArgumentError, BudgetError, PlanningError
+    from hstraj.timing.problem import TimingProblem
+
+    seen = [0]
+    real = TimingProblem.segments
+
+    def counted(self: TimingProblem, dt: Any) -> Any:
+        seen[0] += np.atleast_2d(dt).shape[0]
+        return real(self, dt)
+
+    monkeypatch.setattr(TimingProblem, "segments", counted)
+    kw = dict(BUDGET_KINDS[kind])
+    limits = kw.pop("limits", BUDGET_LIM)
+    if kind == "x0" and method in ("nhs", "ihs", "hs"):
+        kw["x0"] = [1.0, 1.0, 1.0]  # a harmony's x0 is a shape in "scaled" mode
+    minima = set()
+    for budget in (1, 2, 3, 5, 10, 25, 60):
+        seen[0] = 0
+        try:
+            r = hstraj.plan_joints(BUDGET_Q, limits, method=method, max_evals=budget, seed=4,
+                                   **kw)
+        except BudgetError as exc:
+            assert isinstance(exc, ArgumentError) and isinstance(exc, PlanningError)
+            assert exc.max_evals == budget and exc.minimum > budget, str(exc)
+            assert f"at least {exc.minimum}" in str(exc) and "max_evals" in str(exc)
+            minima.add(exc.minimum)
+            continue
+        assert r.evaluations <= budget, (budget, r.evaluations, r.message)
+        # The independent count: every candidate evaluated, set-up included.
+        assert seen[0] == r.evaluations, (seen[0], r.evaluations)
+    assert len(minima) <= 1  # one rule per problem and method, not a moving target
+    for minimum in minima:  # the minimum named is enough
+        seen[0] = 0
+        r = hstraj.plan_joints(BUDGET_Q, limits, method=method, max_evals=minimum, seed=4, **kw)
+        assert r.evaluations <= minimum and seen[0] == r.evaluations
+
+
+def test_a_problem_solved_twice_counts_each_solve_alone() -> None:
+    """A second solve of one problem is charged its set-up and its own evaluations only."""
+    problem = hstraj.TimingProblem(BUDGET_Q, BUDGET_LIM)
+    assert problem.setup_evaluations == 2  # the two shapes of the default upper bounds
+    first = hstraj.solve(problem, "tsqp", max_evals=12)
+    second = hstraj.solve(problem, "tsqp", max_evals=12)
+    assert first.evaluations <= 12 and second.evaluations <= 12
+    assert problem.evaluations == first.evaluations + second.evaluations - 2

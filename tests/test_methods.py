@@ -56,9 +56,9 @@ def test_harmony_x0_reaches_the_initial_memory(rng: np.random.Generator) -> None
     def fresh() -> hstraj.TimingProblem:
         return hstraj.TimingProblem(problem.q_via, problem.constraint_list, 5)
 
-    opts = HarmonyOptions(hms=10)
-    without = hstraj.solve(fresh(), "hs", options=opts, seed=1, max_evals=20)
-    with_x0 = hstraj.solve(fresh(), "hs", options=opts, seed=1, max_evals=20, x0=good)
+    opts = HarmonyOptions(hms=10)  # 23: 2 set-up, 10 memory, 10 improvisations, 1 to scale
+    without = hstraj.solve(fresh(), "hs", options=opts, seed=1, max_evals=23)
+    with_x0 = hstraj.solve(fresh(), "hs", options=opts, seed=1, max_evals=23, x0=good)
     assert with_x0.total_time <= good.sum() * (1 + 1e-9)
     assert without.total_time > with_x0.total_time * 1.01
 

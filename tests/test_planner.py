@@ -66,7 +66,7 @@ def test_every_method_and_mode_gives_a_feasible_plan(qh165, method: str, limit_m
     result = plan(case, method=method, limit_mode=limit_mode, seed=7, max_evals=1500,
                   robot=robot)
     assert result.feasible, result.message
-    assert result.evaluations <= 1500 + 64
+    assert result.evaluations <= 1500
     assert len(result.history.best) >= 1
     assert np.all(np.diff(result.history.best) <= 0)
     # A sanity bound only: small budgets; the benchmarks measure quality.

@@ -456,8 +456,8 @@ def check_plan(result: PlanResult, problem: JointProblem, degree: int, max_evals
     assert result.trajectory.duration == result.total_time  # to the bit (issue 12 item 2)
     for r in result.peak_ratio.values():
         assert np.all(np.isfinite(r))
-    # the optimizer's budget ends the run (plus the planner's few set-up and final checks)
-    assert result.evaluations <= max_evals + 5
+    # max_evals caps every evaluation of the plan, its set-up included
+    assert result.evaluations <= max_evals
 
     # -- Eq. (14): no interval is shorter than its slowest joint's move at full speed
     lb = eq14(q, lim.velocity)
@@ -745,9 +745,9 @@ def test_a_timing_that_breaks_a_limit_is_stretched_onto_it(spline: str) -> None:
     q = NASTY_PATHS["joint_still"]
     problem = JointProblem(q, _limits(2), "")
     result = plan_joints(q, problem.limits, spline=spline, method="sqp", x0=[0.2, 0.2, 0.2],
-                         max_evals=1)
+                         max_evals=3)  # 2 set up the box, 1 for SQP
     assert "stretched" in result.message and result.feasible
-    check_plan(result, problem, SPLINES[spline], 1)
+    check_plan(result, problem, SPLINES[spline], 3)
     assert max(r.max() for r in result.peak_ratio.values()) == pytest.approx(1.0, abs=1e-8)
 
 
@@ -763,12 +763,12 @@ def test_the_verdict_holds_for_disparate_intervals() -> None:
     q[0, 0], q[5, 2] = 0.0, 0.1
     limits = Limits(np.full(5, 0.1), np.full(5, 0.1), np.full(5, 0.1))
     x0 = np.array([82.4, 2.07, 5.6e-3, 1.78, 68.3, 80.0, 2.99] + [5.6e-3] * 8) / 5.6
-    result = plan_joints(q, limits, spline="cubic-paper", method="sqp", x0=x0, max_evals=1)
+    result = plan_joints(q, limits, spline="cubic-paper", method="sqp", x0=x0, max_evals=3)
     assert "stretched" in result.message
     exact = ExtendedReference(result.via_times, q, 3)
     lo, hi = exact.extremes(3)
     assert np.maximum(-lo, hi).max() / 0.1 <= 1.0 + RATIO_TOL
-    check_plan(result, JointProblem(q, limits, ""), 3, 1)
+    check_plan(result, JointProblem(q, limits, ""), 3, 3)
 
 
 def test_export_accuracy_for_disparate_intervals() -> None:

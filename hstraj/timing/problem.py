@@ -95,6 +95,9 @@ class TimingProblem:
         constraint_list: the constraints, in the order given (a tuple).
         limits: the `Limits` given, else None.
         evaluations: candidates evaluated so far (every entry point counts).
+        setup_evaluations: those spent while it was built (the default upper bounds: 2
+            candidates rest to rest, up to 120 otherwise, 0 when ``upper`` is given);
+            `hstraj.solve` charges them to ``max_evals`` and counts them in the result.
         observer: None, or called as ``observer(dt, total_time, feasible)`` after every
             evaluation with the timings it stands for (B, m) [s], their totals (B,) [s] and
             feasibility (B,) (a benchmark's recorder; the optimizers do not use it).
@@ -170,6 +173,7 @@ class TimingProblem:
                 f"upper bounds must exceed the Eq. (14) lower bounds; not so for intervals {bad} "
                 f"(lower {self.lower[bad]} s); raise them"
             )
+        self.setup_evaluations = int(self.evaluations)
 
     # -- bounds ----------------------------------------------------------------------------
     def default_upper_bounds(self) -> FloatArray:
@@ -425,7 +429,13 @@ class TimingProblem:
         return r, excess
 
     def to_intervals(self, x: ArrayLike) -> FloatArray:
-        """The intervals dt (m,) [s] a solution x stands for (scaled in ``"scaled"`` mode)."""
+        """The intervals dt (m,) [s] a solution x stands for (scaled in ``"scaled"`` mode).
+
+        One evaluation in ``"scaled"`` mode (the scale factor); none in ``"penalty"`` mode,
+        where x already is the intervals.
+        """
+        if self.limit_mode != "scaled":
+            return np.array(x, dtype=float).reshape(-1)
         return self.evaluate(np.asarray(x, dtype=float)[None, :]).dt[0]
 
 
