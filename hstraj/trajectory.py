@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -32,10 +32,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import TrajectoryError
 from hstraj.io import export
-from hstraj.io.atomic import atomic_write_text
 from hstraj.io.stream import STREAM, write_csv, write_json
 
 FloatArray = NDArray[np.float64]
+#: Efforts of an export: an array (N, n_joints) on the export's grid, or an inverse-dynamics
+#: callable ``inv_dyn(q, qd, qdd) -> tau`` on arrays (B, n_joints), called block by block.
+Effort = ArrayLike | Callable[[FloatArray, FloatArray, FloatArray], ArrayLike] | None
 
 __all__ = ["Samples", "Trajectory", "sample_times"]
 
@@ -401,29 +403,63 @@ class Trajectory:
 
         return int(times.size), blocks()
 
+    def _block_efforts(
+        self, effort: Effort, n_samples: int
+    ) -> Callable[[Samples, int], FloatArray | None]:
+        """``rows(block, start)``: the checked efforts of a block of samples from ``start``.
+
+        An array is checked whole once (before any file is opened) and sliced; a callable
+        is evaluated on each block's positions, velocities and accelerations, so the
+        efforts of a long trajectory are never held whole.
+        """
+        if effort is None:
+            return lambda block, start: None
+        if callable(effort):
+            def computed(block: Samples, start: int) -> FloatArray | None:
+                tau = effort(block.position, block.velocity, block.acceleration)
+                try:
+                    return export.check_effort_rows(tau, block.n_samples, self.n_joints)
+                except TrajectoryError as exc:
+                    raise TrajectoryError(f"the effort callable inv_dyn(q, qd, qdd): {exc}"
+                                          ) from None
+            return computed
+        whole = export.check_effort_rows(effort, n_samples, self.n_joints)
+        return lambda block, start: (
+            None if whole is None else whole[start : start + block.n_samples]
+        )
+
+    def _whole_effort(self, effort: Effort, samples: Samples) -> ArrayLike | None:
+        """``effort`` as an array on ``samples`` (a callable evaluated on all of them)."""
+        return self._block_efforts(effort, samples.n_samples)(samples, 0)
+
     # -- export ------------------------------------------------------------------------
 
-    def csv_text(self, rate_hz: float = 250.0, effort: ArrayLike | None = None) -> str:
-        """The CSV export as a string (see :meth:`to_csv`)."""
-        return export.csv_text(self.sample(rate_hz), self._names, effort)
+    def csv_text(self, rate_hz: float = 250.0, effort: Effort = None) -> str:
+        """The CSV export as one string, built whole (see :meth:`to_csv`, which streams)."""
+        samples = self.sample(rate_hz)
+        return export.csv_text(samples, self._names, self._whole_effort(effort, samples))
 
     def to_csv(
         self, path: str | os.PathLike[str], rate_hz: float = 250.0,
-        effort: ArrayLike | None = None,
+        effort: Effort = None,
     ) -> Path:
-        """Write the samples to a CSV file (atomically).
+        """Write the samples to a CSV file (atomically), a block of samples at a time.
 
         Columns: ``time`` [s], then for each joint ``J``: ``J_pos`` [rad], ``J_vel``
         [rad/s], ``J_acc`` [rad/s^2], ``J_jerk`` [rad/s^3]. Names are quoted by the csv
         module where needed; numbers are shortest round-trip ``repr`` floats. One row per
         grid time ``k / rate_hz`` (:func:`sample_times`). With ``effort``, each joint's
-        group ends with ``J_effort`` [N m or N].
+        group ends with ``J_effort`` [N m or N]. The file is the text of :meth:`csv_text`,
+        written a block of 1024 samples (and their efforts) at a time, so the memory used
+        does not grow with the duration.
 
         Args:
             path: the file to write.
             rate_hz: sampling rate [Hz].
             effort: joint efforts at the samples (N, n_joints), on the grid of
-                ``self.sample(rate_hz)``; None: no effort columns.
+                ``self.sample(rate_hz)``, or an inverse-dynamics callable
+                ``inv_dyn(q, qd, qdd) -> tau`` (B, n_joints) evaluated block by block (a
+                plan's ``TorqueLimit.inverse_dynamics``); None: no effort columns.
 
         Returns:
             ``path`` as a Path.
@@ -432,22 +468,28 @@ class Trajectory:
             TrajectoryError: bad ``rate_hz`` or ``effort``.
             OutputError: the file cannot be written.
         """
-        if effort is not None:  # with effort columns: built whole (efforts come whole)
-            return atomic_write_text(path, self.csv_text(rate_hz, effort))
-        _, blocks = self._sample_blocks(rate_hz)  # streamed: memory flat in the duration
-        header = export.csv_header(self._names)
-        return write_csv(path, header, (export.csv_rows(block) for block in blocks))
-    def json_document(
-        self, rate_hz: float = 250.0, effort: ArrayLike | None = None
-    ) -> dict[str, Any]:
-        """The JSON export as a dictionary: the message's fields (see :meth:`to_json`)."""
-        return export.joint_trajectory_document(self.sample(rate_hz), self._names, effort)
+        n, blocks = self._sample_blocks(rate_hz)  # streamed: memory flat in the duration
+        rows_of = self._block_efforts(effort, n)  # an array's shape: checked before writing
+
+        def text() -> Iterator[str]:
+            start = 0
+            for block in blocks:
+                yield export.csv_rows(block, rows_of(block, start))
+                start += block.n_samples
+
+        return write_csv(path, export.csv_header(self._names, effort is not None), text())
+    def json_document(self, rate_hz: float = 250.0, effort: Effort = None) -> dict[str, Any]:
+        """The JSON export as a dictionary, built whole: the message (see :meth:`to_json`)."""
+        samples = self.sample(rate_hz)
+        return export.joint_trajectory_document(
+            samples, self._names, self._whole_effort(effort, samples)
+        )
 
     def to_json(
         self,
         path: str | os.PathLike[str],
         rate_hz: float = 250.0,
-        effort: ArrayLike | None = None,
+        effort: Effort = None,
     ) -> Path:
         """Write the samples as a ROS 2 ``trajectory_msgs/msg/JointTrajectory`` (atomically).
 
@@ -464,7 +506,8 @@ class Trajectory:
             path: the file to write.
             rate_hz: sampling rate [Hz] (grid: :func:`sample_times`).
             effort: joint efforts (torques, forces) at the samples (N, n_joints), N the
-                number of samples of :meth:`sample` at ``rate_hz``; None: empty.
+                number of samples of :meth:`sample` at ``rate_hz``, or an inverse-dynamics
+                callable evaluated block by block (as in :meth:`to_csv`); None: empty.
 
         Returns:
             ``path`` as a Path.
@@ -474,12 +517,12 @@ class Trajectory:
             OutputError: the file cannot be written.
         """
         n, blocks = self._sample_blocks(rate_hz)  # streamed: memory flat in the duration
-        efforts = export.check_effort_rows(effort, n, self.n_joints)
+        rows_of = self._block_efforts(effort, n)
 
         def points() -> Iterator[list[Any]]:
             start = 0
             for block in blocks:
-                rows = None if efforts is None else efforts[start : start + block.n_samples]
+                rows = rows_of(block, start)
                 start += block.n_samples
                 yield list(export.ros_points(block, rows))
 

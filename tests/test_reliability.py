@@ -334,6 +334,106 @@ def test_streamed_files_are_the_documents(seconds: float, tmp_path: Path) -> Non
     assert [p["effort"] for p in doc["points"]] == effort.tolist()
 
 
+class _Dynamics:
+    """A two-joint inverse dynamics with a gravity-like term; records each call's rows."""
+
+    def __init__(self) -> None:
+        self.calls: list[int] = []
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        self.calls.append(q.shape[0])
+        return 2.0 * qdd + 0.1 * qd + 0.3 * np.cos(q)
+
+
+def _long_torque_result(seconds: float, dyn: _Dynamics) -> hstraj.PlanResult:
+    """A two-joint torque-limited plan of about ``seconds`` (slow velocity limits)."""
+    v = 2.0 / seconds
+    limits = hstraj.Limits([v, v], [100.0, 100.0], [1000.0, 1000.0], torque=[1.0, 1.0])
+    return hstraj.plan_joints([[0.0, 0.0], [1.0, -0.5]], limits, spline="cubic", max_evals=60,
+                              joint_names=["a", "b"], inverse_dynamics=dyn)
+
+
+def _reference_effort_csv(traj: hstraj.Trajectory, rate: float, effort: np.ndarray) -> str:
+    """The torque CSV built whole with the csv module: samples and efforts at once."""
+    import csv
+    import io
+
+    s = traj.sample(rate)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["time"] + [f"{n}{x}" for n in traj.joint_names
+                                for x in ("_pos", "_vel", "_acc", "_jerk", "_effort")])
+    block = np.stack([s.position, s.velocity, s.acceleration, s.jerk, effort], axis=2)
+    for t, row in zip(s.time.tolist(), block.reshape(s.n_samples, -1).tolist(), strict=True):
+        writer.writerow([repr(t), *map(repr, row)])
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("seconds", [3.0, 40.0])  # 40 s at 250 Hz: 10 blocks
+def test_the_torque_exports_are_streamed(seconds: float, tmp_path: Path) -> None:
+    """A torque-limited plan's CSV and JSON: torques computed per block, equal to whole."""
+    from hstraj.io.outputs import write_outputs
+    from hstraj.trajectory import _BLOCK
+
+    dyn = _Dynamics()
+    result = _long_torque_result(seconds, dyn)
+    traj = result.trajectory
+    s = traj.sample(250.0)
+    whole = 2.0 * s.acceleration + 0.1 * s.velocity + 0.3 * np.cos(s.position)
+    dyn.calls.clear()
+    (tmp_path / "out").mkdir()
+    write_outputs(result, tmp_path / "out", rate=250.0, html=False, plots=False)
+    blocks = -(-s.n_samples // _BLOCK)
+    # One call per block of samples for the CSV, one for the JSON; none over a block.
+    assert len(dyn.calls) == 2 * blocks and max(dyn.calls) <= _BLOCK, dyn.calls[:5]
+    assert sum(dyn.calls) == 2 * s.n_samples
+    text = (tmp_path / "out" / "trajectory.csv").read_text()
+    assert text == _reference_effort_csv(traj, 250.0, whole)
+    assert text == traj.csv_text(250.0, whole)  # the unstreamed export, effort given whole
+    data = hstraj.io.export.read_csv(tmp_path / "out" / "trajectory.csv")
+    np.testing.assert_array_equal(data.effort, whole)
+    doc = json.loads((tmp_path / "out" / "trajectory.json").read_text())
+    assert [p["effort"] for p in doc["points"]] == whole.tolist()
+    assert doc == traj.json_document(250.0, whole)
+    # A given array streams too: sliced per block, the same bytes.
+    assert traj.to_csv(tmp_path / "given.csv", 250.0, effort=whole).read_text() == text
+
+
+def test_the_torque_exports_take_flat_memory(tmp_path: Path) -> None:
+    """Writing a torque-limited plan twice as long takes about no more memory (tracemalloc).
+
+    Built whole, the text alone grows with the file; streamed, only the time grid (8 bytes
+    a sample) does, under a tenth of the file's growth (measured: about 5%).
+    """
+    from hstraj.io.outputs import plan_efforts
+
+    peaks: dict[str, list[int]] = {"t.csv": [], "t.json": []}
+    sizes: dict[str, list[int]] = {"t.csv": [], "t.json": []}
+    for seconds in (75.0, 150.0):
+        result = _long_torque_result(seconds, _Dynamics())
+        for writer, name in ((result.trajectory.to_csv, "t.csv"),
+                             (result.trajectory.to_json, "t.json")):
+            tracemalloc.start()
+            writer(tmp_path / name, 250.0, effort=plan_efforts(result))
+            _, peak = tracemalloc.get_traced_memory()
+            tracemalloc.stop()
+            peaks[name].append(peak)
+            sizes[name].append((tmp_path / name).stat().st_size)
+    for name in peaks:
+        grown = sizes[name][1] - sizes[name][0]
+        assert grown > 4_000_000
+        assert peaks[name][1] - peaks[name][0] < grown / 10, (name, peaks[name], sizes[name])
+
+
+def test_an_effort_callable_of_the_wrong_shape_leaves_no_file(tmp_path: Path) -> None:
+    traj = _long_result(20.0).trajectory
+    with pytest.raises(hstraj.TrajectoryError, match="effort callable"):
+        traj.to_csv(tmp_path / "t.csv", 250.0, effort=lambda q, qd, qdd: q[:-1])
+    with pytest.raises(hstraj.TrajectoryError, match="effort callable"):
+        traj.to_json(tmp_path / "t.json", 250.0, effort=lambda q, qd, qdd: q * np.nan)
+    assert _files(tmp_path) == []
+
+
 def test_the_animation_frames_are_capped(tmp_path: Path) -> None:
     from hstraj.viz.animation import MAX_FRAMES
 

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from hstraj.errors import OutputError
+from hstraj.errors import HstrajError, OutputError
 
 __all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text"]
 
@@ -123,7 +123,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
     Raises:
         OutputError: the folder is missing or not writable, the path is a folder, or the
-            writer raised.
+            writer raised (an `HstrajError` it raises, such as bad data, passes as it is).
     """
     if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
         raise OutputError(f"the path must be a str or os.PathLike, got {type(path).__name__}")
@@ -144,7 +144,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
             pass
         except OSError:  # pragma: no cover - the folder vanished or turned read-only meanwhile
             pass
-        if isinstance(exc, OutputError):
+        if isinstance(exc, HstrajError):  # an output failure, or bad data (say so as it is)
             raise
         if not isinstance(exc, Exception):  # KeyboardInterrupt, SystemExit: clean up, pass on
             raise

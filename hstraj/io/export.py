@@ -48,17 +48,25 @@ CSV_SUFFIXES = ("_pos", "_vel", "_acc", "_jerk")
 EFFORT_SUFFIX = "_effort"
 
 
-def csv_header(joint_names: Sequence[str]) -> list[str]:
-    """The CSV's column names without effort: ``time``, then ``J_pos, J_vel, J_acc, J_jerk``."""
-    return ["time"] + [name + suffix for name in joint_names for suffix in CSV_SUFFIXES]
+def csv_header(joint_names: Sequence[str], effort: bool = False) -> list[str]:
+    """The CSV's column names: ``time``, then ``J_pos, J_vel, J_acc, J_jerk`` (``J_effort``)."""
+    suffixes = (*CSV_SUFFIXES, EFFORT_SUFFIX) if effort else CSV_SUFFIXES
+    return ["time"] + [name + suffix for name in joint_names for suffix in suffixes]
 
 
-def csv_rows(samples: Samples) -> str:
-    """The CSV rows of ``samples`` without effort, as text (numbers are ``repr`` floats)."""
-    # (N, n_joints, 4) -> (N, 4 * n_joints): joint-major, then pos/vel/acc/jerk
-    block = np.stack(
-        [samples.position, samples.velocity, samples.acceleration, samples.jerk], axis=2
-    ).reshape(samples.n_samples, -1)
+def csv_rows(samples: Samples, effort: FloatArray | None = None) -> str:
+    """The CSV rows of ``samples`` as text (numbers are ``repr`` floats), as `csv_text`.
+
+    Args:
+        samples: a block of samples.
+        effort: their checked efforts (N, n_joints) [N m or N] (`check_effort_rows`), or
+            None for no effort columns.
+    """
+    fields = [samples.position, samples.velocity, samples.acceleration, samples.jerk]
+    if effort is not None:
+        fields.append(effort)
+    # (N, n_joints, k) -> (N, k * n_joints): joint-major, then pos/vel/acc/jerk(/effort)
+    block = np.stack(fields, axis=2).reshape(samples.n_samples, -1)
     rows = np.column_stack([samples.time, block]).tolist()
     return "".join(",".join(map(repr, row)) + "\n" for row in rows)
 

@@ -221,19 +221,18 @@ def prepare_out(out: Path) -> None:
     probe.unlink()
 
 
-def plan_efforts(result: Any, rate: float) -> Any:
-    """Joint torques (N, n_joints) of a torque-limited plan on its ``rate`` sample grid.
+def plan_efforts(result: Any) -> Any:
+    """The inverse dynamics ``inv_dyn(q, qd, qdd) -> tau`` of a torque-limited plan, or None.
 
-    From the plan's torque constraint (its inverse dynamics); None for a plan without one.
+    From the plan's torque constraint. The exports call it a block of samples at a time
+    (`hstraj.trajectory.Trajectory.to_csv`), so the torques of a long trajectory are never
+    held whole; None for a plan without a torque limit.
     """
     from hstraj.timing.torque import TorqueLimit
 
     torque = next((c for c in getattr(result, "constraints", ()) if isinstance(c, TorqueLimit)),
                   None)
-    if torque is None:
-        return None
-    s = result.trajectory.sample(rate)
-    return torque.inverse_dynamics(s.position, s.velocity, s.acceleration)
+    return None if torque is None else torque.inverse_dynamics
 
 
 def write_outputs(
@@ -265,7 +264,8 @@ def write_outputs(
         effort: joint efforts at the samples (N, n_joints) [N m or N] for the ``effort`` of
             trajectory.json and the bag and the ``J_effort`` columns of trajectory.csv, on
             the grid of ``result.trajectory.sample(rate)``; None: the plan's torques when it
-            was planned against torque limits (`plan_efforts`), else none.
+            was planned against torque limits (`plan_efforts`: computed a block of samples
+            at a time as the CSV and JSON are streamed), else none.
         bag: also write a ROS 2 bag folder here (must not exist; see `hstraj.io.rosbag`).
         svg: write profiles.svg too (off by default: it takes as long as the PNG).
 
@@ -293,7 +293,7 @@ def write_outputs(
         doc["trajectory"] = result.trajectory.to_dict(rate)  # with the grid of the exports
         atomic_write_text(stage / "result.json", json.dumps(doc, indent=2) + "\n")
         if effort is None:
-            effort = plan_efforts(result, rate)
+            effort = plan_efforts(result)
         result.trajectory.to_csv(stage / "trajectory.csv", rate, effort=effort)
         result.trajectory.to_json(stage / "trajectory.json", rate, effort=effort)
         if plots:

@@ -16,12 +16,10 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from numpy.typing import ArrayLike
-
 from hstraj.errors import OutputError
 
 if TYPE_CHECKING:
-    from hstraj.trajectory import Trajectory
+    from hstraj.trajectory import Effort, Trajectory
 
 __all__ = ["DEFAULT_TOPIC", "MSGTYPE", "check_bag_target", "joint_trajectory_message", "write_bag"]
 
@@ -101,7 +99,7 @@ def write_bag(
     path: str | os.PathLike[str],
     rate_hz: float = 250.0,
     *,
-    effort: ArrayLike | None = None,
+    effort: Effort = None,
     topic: str = DEFAULT_TOPIC,
 ) -> Path:
     """Write a ROS 2 bag (sqlite3 storage) with the trajectory as one message on ``topic``.
@@ -110,7 +108,9 @@ def write_bag(
         trajectory: the trajectory.
         path: the bag folder to create; it must not exist (as with ``ros2 bag record -o``).
         rate_hz: sampling rate of the message's points [Hz] (as ``trajectory.json``).
-        effort: joint efforts at the samples (N, n_joints) [N m or N], or None.
+        effort: joint efforts at the samples (N, n_joints) [N m or N], or an
+            inverse-dynamics callable ``inv_dyn(q, qd, qdd) -> tau`` (evaluated on all the
+            samples: the bag's one message is built whole), or None.
         topic: the topic name.
 
     Returns:
