@@ -23,10 +23,9 @@ paper's form; per-interval peaks are the maxima over an interval's pieces.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg.lapack as lapack
 from numpy.typing import NDArray
 
-from hstraj.errors import SplineError
+from hstraj.spline.jit import njit
 
 FloatArray = NDArray[np.float64]
 
@@ -40,26 +39,124 @@ def via_piece_index(m: int) -> NDArray[np.intp]:
     return np.concatenate(([0], np.arange(2, m + 1), [m + 2]))
 
 
+@njit
+def _pieces_into(dt: FloatArray, h: FloatArray) -> None:
+    """Piece durations h (m + 2,) of one candidate's intervals dt (m,): see `piece_intervals`."""
+    m = dt.shape[0]
+    if m == 1:
+        h[0] = h[1] = dt[0] / 3.0
+    else:
+        h[0] = h[1] = 0.5 * dt[0]
+        for i in range(1, m - 1):
+            h[i + 1] = dt[i]
+        h[m] = 0.5 * dt[m - 1]
+    total = 0.0
+    for i in range(m):
+        total += dt[i]
+    before = 0.0
+    for i in range(m + 1):
+        before += h[i]
+    h[m + 1] = total - before
+
+
+@njit
+def _pieces_batch(dt: FloatArray, h: FloatArray) -> None:
+    for b in range(dt.shape[0]):
+        _pieces_into(dt[b], h[b])
+
+
 def piece_intervals(dt: FloatArray) -> FloatArray:
     """Durations (B, m + 2) [s] of the pieces for via intervals dt (B, m).
 
     The first and last intervals are halved (one interval: cut in thirds). The last piece is
     ``T - x`` (exact, by Sterbenz's lemma), so that the pieces' cumulative sums give the via
-    times exactly as ``numpy.cumsum(dt)`` does, the end time included.
+    times exactly as ``numpy.cumsum(dt)`` does, the end time included. Non-finite intervals
+    give non-finite pieces (the caller refuses them).
     """
-    bsz, m = dt.shape
-    h = np.empty((bsz, m + 2))
-    if m == 1:
-        h[:, :2] = dt / 3.0
-    else:
-        h[:, 0] = h[:, 1] = 0.5 * dt[:, 0]
-        h[:, 2:m] = dt[:, 1 : m - 1]
-        h[:, m] = 0.5 * dt[:, -1]
-    with np.errstate(invalid="ignore", over="ignore"):  # non-finite dt: the caller refuses it
-        total = np.add.accumulate(dt, axis=1)[:, -1]
-        before = np.add.accumulate(h[:, :-1], axis=1)[:, -1]
-        h[:, -1] = total - before
+    arr = np.ascontiguousarray(dt, dtype=float)
+    h = np.empty((arr.shape[0], arr.shape[1] + 2))
+    _pieces_batch(arr, h)
     return h
+
+
+@njit
+def _endknot_solve(
+    q: FloatArray, ends: FloatArray, dt: FloatArray, h: FloatArray, work: FloatArray,
+    cp: FloatArray, cb: int,
+) -> int:
+    """Piece coefficients of the end-knot cubic for intervals dt (m,), into cp[:, :, cb, :].
+
+    Args:
+        q: via points, joint-major (n, m + 1) [rad].
+        ends: v0, a0, v1, a1 per joint (4, n).
+        dt: the candidate's intervals (m,) [s].
+        h: output, its piece durations (K,), K = m + 2 [s].
+        work: scratch (5, K + 1 + n (K + 1)).
+        cp: output coefficients (4, n, B, K).
+        cb: the candidate's column of cp.
+
+    Returns:
+        0, or LAPACK's info of the tridiagonal solve (a zero pivot; never for valid dt).
+
+    The system is strictly diagonally dominant, so elimination without pivoting is stable
+    (LAPACK's ``dgtsv`` would not pivot either).
+    """
+    n, m = q.shape[0], dt.shape[0]
+    kk = m + 2
+    _pieces_into(dt, h)
+    s = work[0]  # y_e = base_e + s_e w_e at the extra knots
+    diag, lower, upper = work[1], work[2], work[3]
+    y = work[4, : n * (kk + 1)].reshape(n, kk + 1)  # knot positions, then accelerations
+    h0, hl = h[0], h[kk - 1]
+    for k in range(kk + 1):
+        s[k] = 0.0
+    s[1] = h0 * h0 / 6.0
+    s[kk - 1] = hl * hl / 6.0
+    # Rows k = 1..K-1 (interior knots) of the tridiagonal system in w_1..w_(K-1).
+    for k in range(1, kk):
+        gl, gr = 1.0 / h[k - 1], 1.0 / h[k]
+        diag[k] = 2.0 * (h[k - 1] + h[k]) + 6.0 * (gl + gr) * s[k]
+        lower[k] = h[k - 1] - 6.0 * gl * s[k - 1]  # coefficient of w_(k-1)
+        upper[k] = h[k] - 6.0 * gr * s[k + 1]  # coefficient of w_(k+1)
+    for k in range(1, kk):  # forward elimination, the same for every joint
+        if diag[k] == 0.0:
+            return k
+        if k < kk - 1:
+            diag[k + 1] -= lower[k + 1] / diag[k] * upper[k]
+    for jj in range(n):
+        yj = y[jj]
+        yj[0] = q[jj, 0]
+        yj[1] = q[jj, 0] + h0 * ends[0, jj] + (h0 * h0 / 3.0) * ends[1, jj]
+        for k in range(2, kk - 1):
+            yj[k] = q[jj, k - 1]
+        yj[kk - 1] = q[jj, m] - hl * ends[2, jj] + (hl * hl / 3.0) * ends[3, jj]
+        yj[kk] = q[jj, m]
+        for k in range(1, kk):  # rhs, kept in cp's last row until solved
+            gl, gr = 1.0 / h[k - 1], 1.0 / h[k]
+            cp[3, jj, cb, k] = 6.0 * (gr * yj[k + 1] - (gl + gr) * yj[k] + gl * yj[k - 1])
+        cp[3, jj, cb, 1] -= h0 * ends[1, jj]
+        cp[3, jj, cb, kk - 1] -= hl * ends[3, jj]
+        for k in range(2, kk):
+            cp[3, jj, cb, k] -= lower[k] / diag[k - 1] * cp[3, jj, cb, k - 1]
+        w = cp[2, jj, cb]  # accelerations w_0..w_(K-1) (w_K = a1 is ends[3])
+        w[0] = ends[1, jj]
+        w[kk - 1] = cp[3, jj, cb, kk - 1] / diag[kk - 1]
+        for k in range(kk - 2, 0, -1):
+            w[k] = (cp[3, jj, cb, k] - upper[k] * w[k + 1]) / diag[k]
+        yj[1] += s[1] * w[1]
+        yj[kk - 1] += s[kk - 1] * w[kk - 1]
+        # Piece k: q(tau) = y_k + tau (D_k - h^2 (2 w_k + w_(k+1)) / 6) + tau^2 h^2 w_k / 2
+        #                   + tau^3 h^2 (w_(k+1) - w_k) / 6.
+        for k in range(kk):
+            h2 = h[k] * h[k]
+            w_l = w[k]
+            w_r = w[k + 1] if k < kk - 1 else ends[3, jj]
+            cp[0, jj, cb, k] = yj[k]
+            cp[1, jj, cb, k] = (yj[k + 1] - yj[k]) - h2 * (2.0 * w_l + w_r) / 6.0
+            cp[3, jj, cb, k] = h2 * (w_r - w_l) / 6.0
+        for k in range(kk):
+            cp[2, jj, cb, k] = 0.5 * (h[k] * h[k]) * w[k]
+    return 0
 
 
 class EndKnotCubic:
@@ -74,6 +171,7 @@ class EndKnotCubic:
     """
 
     degree = 3
+    kind = 2  # the solve of `hstraj.spline.compiled.run_cubic`
 
     def __init__(
         self, q: FloatArray, v0: FloatArray, v1: FloatArray, a0: FloatArray, a1: FloatArray
@@ -81,9 +179,9 @@ class EndKnotCubic:
         self.m = q.shape[0] - 1
         self.n = q.shape[1]
         self.via_index = via_piece_index(self.m)
-        self.q = np.ascontiguousarray(q.T)  # (n, m + 1)
-        self.v0, self.v1, self.a0, self.a1 = (np.asarray(e, float)[:, None] for e in
-                                              (v0, v1, a0, a1))  # (n, 1)
+        self.q = np.ascontiguousarray(q.T, dtype=float)  # (n, m + 1)
+        self.ends = np.ascontiguousarray(np.stack((v0, a0, v1, a1)), dtype=float)  # (4, n)
+        self.zero_ends = not np.any(self.ends)
 
     def pieces(self, dt: FloatArray) -> FloatArray:
         """Piece durations (B, m + 2) [s]."""
@@ -95,54 +193,9 @@ class EndKnotCubic:
         Raises:
             SplineError: the tridiagonal system could not be solved (never for valid dt).
         """
-        n, bsz, K = self.n, dt.shape[0], self.m + 2
-        h = self.pieces(dt)  # (B, K)
-        g = 1.0 / h
-        # Knot positions y_0..y_K (n, B, K + 1): the via points; the extra knots' base part.
-        y = np.zeros((n, bsz, K + 1))
-        y[:, :, self.via_index] = self.q[:, None, :]
-        s = np.zeros((bsz, K + 1))  # y_e = base_e + s_e w_e at the extra knots
-        h0, hl = h[:, 0], h[:, -1]
-        y[:, :, 1] = self.q[:, None, 0] + h0 * self.v0 + (h0 * h0 / 3.0) * self.a0
-        y[:, :, K - 1] = self.q[:, None, -1] - hl * self.v1 + (hl * hl / 3.0) * self.a1
-        s[:, 1] = h0 * h0 / 6.0
-        s[:, K - 1] = hl * hl / 6.0
-        # Rows k = 1..K-1 (interior knots) of the tridiagonal system in w_1..w_(K-1).
-        hl_, hr_ = h[:, :-1], h[:, 1:]  # h_(k-1), h_k: (B, K - 1)
-        gl_, gr_ = g[:, :-1], g[:, 1:]
-        diag = 2.0 * (hl_ + hr_) + 6.0 * (gl_ + gr_) * s[:, 1:K]
-        lower = hl_[:, 1:] - 6.0 * gl_[:, 1:] * s[:, 1 : K - 1]  # coefficient of w_(k-1)
-        upper = hr_[:, :-1] - 6.0 * gr_[:, :-1] * s[:, 2:K]  # coefficient of w_(k+1)
-        rhs = 6.0 * (gr_ * y[:, :, 2:] - (gl_ + gr_) * y[:, :, 1:K] + gl_ * y[:, :, : K - 1])
-        rhs[:, :, 0] -= h0 * self.a0
-        rhs[:, :, -1] -= hl * self.a1
-        # Stack the candidates block-diagonally (no coupling between them).
-        dl = np.zeros((bsz, K - 1))
-        du = np.zeros((bsz, K - 1))
-        dl[:, : K - 2] = lower
-        du[:, : K - 2] = upper
-        b = rhs.reshape(n, -1).T  # (B (K - 1), n)
-        _, _, _, w, info = lapack.dgtsv(dl.ravel()[:-1], diag.ravel(), du.ravel()[:-1], b)
-        if info != 0:
-            raise SplineError(
-                f"end-knot cubic system could not be solved (LAPACK info {info})"
-            )
-        acc = np.empty((n, bsz, K + 1))
-        acc[:, :, 0] = self.a0
-        acc[:, :, K] = self.a1
-        acc[:, :, 1:K] = w.T.reshape(n, bsz, K - 1)
-        y[:, :, 1] += s[:, 1] * acc[:, :, 1]
-        y[:, :, K - 1] += s[:, K - 1] * acc[:, :, K - 1]
-        # Piece k: q(tau) = y_k + tau (D_k - h^2 (2 w_k + w_(k+1)) / 6) + tau^2 h^2 w_k / 2
-        #                   + tau^3 h^2 (w_(k+1) - w_k) / 6.
-        h2 = h * h
-        w_left, w_right = acc[:, :, :-1], acc[:, :, 1:]
-        cp = np.empty((4, n, bsz, K))
-        cp[0] = y[:, :, :-1]
-        cp[1] = (y[:, :, 1:] - y[:, :, :-1]) - h2 * (2.0 * w_left + w_right) / 6.0
-        cp[2] = 0.5 * h2 * w_left
-        cp[3] = h2 * (w_right - w_left) / 6.0
-        return cp
+        from hstraj.spline.compiled import solve_coefficients
+
+        return solve_coefficients(self, dt, batched)
 
     def per_interval(self, per_piece: FloatArray) -> FloatArray:
         """Maxima over each via interval's pieces: (..., K) -> (..., m)."""

@@ -1,18 +1,18 @@
 """`PeakEvaluator`: exact peaks of the spline through fixed via points, for many timings.
 
-The optimizers' inner loop: the Hermite solve (:mod:`hstraj.spline.hermite`) and the peak
-kernels (:mod:`hstraj.spline.kernels`), batched over candidates and chunked so that the
-temporaries stay cache-sized.
+The optimizers' inner loop: one call of the compiled entry point
+(:mod:`hstraj.spline.compiled`) solves the spline of every candidate of a batch
+(:mod:`hstraj.spline.hermite`, :mod:`hstraj.spline.endknots`) and runs the exact peak
+kernels (:mod:`hstraj.spline.kernels`) on it, writing the peaks straight into the arrays of
+the result; the Python around it is kept to a few array allocations per call.
 """
 
 from __future__ import annotations
 
-from typing import cast
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hstraj.errors import SplineError
+from hstraj.spline import compiled
 from hstraj.spline.endknots import EndKnotCubic
 from hstraj.spline.hermite import (
     _boundary_arrays,
@@ -21,14 +21,10 @@ from hstraj.spline.hermite import (
     _check_q_via,
     _Hermite,
 )
-from hstraj.spline.kernels import _finite_or_raise, _peaks_from_coefficients
 from hstraj.spline.peaks import PEAK_KEYS, PeakBatch, Peaks
 from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
-
-# Segments (joints x intervals x candidates) per chunk of a batch: keeps temporaries small.
-_CHUNK_SEGMENTS = 4096
 
 
 class PeakEvaluator:
@@ -68,10 +64,15 @@ class PeakEvaluator:
             self._hermite = EndKnotCubic(self.q_via, v0, v1, a0, a1)
         else:
             self._hermite = _Hermite(self.q_via, self.degree, v0, v1, a0, a1)
-        self._via_min = np.min(self.q_via, axis=0)
-        self._via_max = np.max(self.q_via, axis=0)
-        # Candidates per chunk: temporaries stay cache-sized for long paths or big batches.
-        self._chunk = max(1, _CHUNK_SEGMENTS // (self._hermite.m * self._hermite.n))
+        n, m = self.q_via.shape[1], self.q_via.shape[0] - 1
+        self._pieces = m + 2 if self.extra_knots else m
+        # Position extremes start from the via points (n, 1): the segment ends.
+        self._ends = (
+            np.ascontiguousarray(np.min(self.q_via, axis=0)[:, None]),
+            np.ascontiguousarray(np.max(self.q_via, axis=0)[:, None]),
+        )
+        # One candidate's coefficients, reused by every call (not kept).
+        self._scratch = np.empty((self.degree + 1, n, 1, self._pieces))
 
     @property
     def n_intervals(self) -> int:
@@ -83,46 +84,6 @@ class PeakEvaluator:
         """Number of joints."""
         return self._hermite.n
 
-    def _evaluate(
-        self, dt: FloatArray, batched: bool, per_segment: bool = False, per_piece: bool = False
-    ) -> FloatArray | tuple[FloatArray, ...]:
-        # Divisions by zero and overflow are expected (roots that do not exist go to NaN or
-        # inf and are clipped away; overflowing peaks are caught below).
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            return self._evaluate_quietly(dt, batched, per_segment, per_piece)
-
-    def _ends(self, bsz: int) -> tuple[FloatArray, FloatArray]:
-        """Position minimum and maximum over the via points, (n * B,) (joint-major) [rad].
-
-        Not to be written to (the kernels copy them).
-        """
-        if bsz == 1:
-            return self._via_min, self._via_max
-        return np.repeat(self._via_min, bsz), np.repeat(self._via_max, bsz)
-
-    def _evaluate_quietly(
-        self, dt: FloatArray, batched: bool, per_segment: bool, per_piece: bool
-    ) -> FloatArray | tuple[FloatArray, ...]:
-        out: FloatArray | tuple[FloatArray, ...]
-        if dt.shape[0] <= self._chunk:
-            out = self._peaks_of(dt, batched, per_segment, per_piece)
-        else:
-            parts = []
-            for start in range(0, dt.shape[0], self._chunk):
-                part = dt[start : start + self._chunk]
-                try:
-                    parts.append(self._peaks_of(part, batched, per_segment, per_piece))
-                except SplineError as exc:
-                    if batched:  # re-raise with row numbers of the whole batch
-                        self._hermite.coefficients(dt, batched)
-                    raise exc
-            if per_segment:
-                out = tuple(np.concatenate(p, axis=1) for p in zip(*parts, strict=True))
-            else:
-                out = np.concatenate(parts, axis=2)
-        _finite_or_raise(out, batched)
-        return out
-
     def pieces(self, dt: ArrayLike) -> FloatArray:
         """Durations of the polynomial pieces of a batch (B, K) [s].
 
@@ -130,9 +91,7 @@ class PeakEvaluator:
         intervals are two pieces each (K = n_via + 1, :mod:`hstraj.spline.endknots`).
         """
         arr = _check_dt(dt, self._hermite.m, batched=True)
-        if isinstance(self._hermite, EndKnotCubic):
-            return self._hermite.pieces(arr)
-        return arr
+        return self._hermite.pieces(arr)
 
     def per_interval(self, per_piece: FloatArray) -> FloatArray:
         """Maxima over each via interval's pieces, along the last axis: (..., K) -> (..., m)."""
@@ -155,23 +114,21 @@ class PeakEvaluator:
             SplineError: bad dt, or ill-conditioned rows.
         """
         arr = _check_dt(dt, self._hermite.m, batched=True)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            return self._hermite.coefficients(arr, True)
+        return self._hermite.coefficients(arr, True)
 
-    def _peaks_of(
-        self, dt: FloatArray, batched: bool, per_segment: bool, per_piece: bool = False
-    ) -> FloatArray | tuple[FloatArray, ...]:
-        """Peaks of one chunk (call with numpy warnings off), as `_peaks_from_coefficients`."""
-        cp = self._hermite.coefficients(dt, batched)
-        if not isinstance(self._hermite, EndKnotCubic):
-            return _peaks_from_coefficients(cp, dt, per_segment, self._ends(dt.shape[0]))
-        out = _peaks_from_coefficients(
-            cp, self._hermite.pieces(dt), per_segment, self._ends(dt.shape[0])
+    def _run(self, arr: FloatArray, per_segment: bool, batched: bool) -> tuple[FloatArray, ...]:
+        """Peaks (5, B, n) and, with ``per_segment``, per-piece maxima (3, B, K, n)."""
+        bsz = arr.shape[0]
+        out = np.empty((5, bsz, self._hermite.n))
+        seg = (
+            np.empty((3, bsz, self._pieces, self._hermite.n)) if per_segment
+            else compiled._NO_SEGMENTS
         )
-        if not per_segment or per_piece:
-            return out
-        # (n, B, K) maxima per piece -> per via interval, the shape the optimizers expect
-        return (*out[:2], *(self._hermite.per_interval(a) for a in out[2:]))
+        compiled.run(
+            self._hermite, arr, self._scratch, keep=False,
+            ends=self._ends, out=out, seg=seg, per_segment=per_segment, batched=batched,
+        )
+        return out, seg
 
     def peaks(self, dt: ArrayLike) -> Peaks:
         """Exact peaks of the spline with intervals ``dt``.
@@ -186,15 +143,8 @@ class PeakEvaluator:
             SplineError: bad dt, or intervals so disparate that the system is ill-conditioned.
         """
         arr = _check_dt(dt, self._hermite.m, batched=False)
-        # One candidate is never chunked: the body of _evaluate, without its dispatch.
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            if self.extra_knots:
-                out = cast(FloatArray, self._peaks_of(arr, False, False))
-            else:
-                cp = self._hermite.coefficients(arr, False)
-                out = _peaks_from_coefficients(cp, arr, False, (self._via_min, self._via_max))
-        _finite_or_raise(out, False)
-        return Peaks._trusted(out[:, :, 0], self.rest_to_rest)
+        out, _ = self._run(arr, False, False)
+        return Peaks._trusted(out[:, 0, :], self.rest_to_rest)
 
     def peaks_batch(
         self, dt: ArrayLike, *, per_segment: bool = False, per_piece: bool = False
@@ -217,9 +167,11 @@ class PeakEvaluator:
             SplineError: bad dt, or ill-conditioned rows (their indices are in the message).
         """
         arr = _check_dt(dt, self._hermite.m, batched=True)
-        out = self._evaluate(arr, batched=True, per_segment=per_segment, per_piece=per_piece)
-        order = (1, 2, 0) if per_segment else (1, 0)  # (n, B[, m]) -> (B[, m], n)
-        arrays = {key: np.ascontiguousarray(out[i].T) for i, key in enumerate(PEAK_KEYS[:2])}
-        for i, key in enumerate(PEAK_KEYS[2:], start=2):
-            arrays[key] = np.ascontiguousarray(out[i].transpose(order))
+        out, seg = self._run(arr, per_segment, True)
+        arrays = dict(zip(PEAK_KEYS, out, strict=True))
+        if per_segment:
+            for key, per in zip(PEAK_KEYS[2:], seg, strict=True):
+                if isinstance(self._hermite, EndKnotCubic) and not per_piece:  # -> intervals
+                    per = np.maximum.reduceat(per, self._hermite.via_index[:-1], axis=1)
+                arrays[key] = per
         return PeakBatch(arrays, rest_to_rest=self.rest_to_rest)

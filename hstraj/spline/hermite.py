@@ -8,10 +8,9 @@ velocities and accelerations (quintic) at the interior knots: in Hermite form th
 conditions are ``C^2`` (cubic) or ``C^3, C^4`` (quintic) continuity at the interior knots.
 That system is symmetric positive definite (it is the stationarity condition of
 ``integral (q^((p+1)/2))^2 dt``), tridiagonal or of bandwidth 3, and the same for every
-joint, so one LAPACK call (``dptsv`` / ``dpbsv``) solves every joint of every candidate of a
-batch at once (the batch is stacked block-diagonally into one banded system). The segment
-polynomials then follow in closed form. The input checks shared by every spline entry point
-live here too.
+joint, so one compiled factorisation per candidate (LDL^T or banded Cholesky, as LAPACK's
+``dptsv`` / ``dpbsv``) serves every joint. The segment polynomials then follow in closed
+form. The input checks shared by every spline entry point live here too.
 """
 
 from __future__ import annotations
@@ -19,11 +18,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg.lapack as lapack
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.checks import float_array
 from hstraj.errors import SplineError
+from hstraj.spline.jit import njit
 from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
@@ -197,63 +196,209 @@ def _boundary_arrays(
 
 
 
-# Quintic system entries at interior knot k from the features
-# [g_{k-1}, g_{k-1}^2, g_{k-1}^3, g_k, g_k^2, g_k^3], g = 1 / dt of the segments left and right
+# Quintic system at interior knot k, from g = 1 / dt of the segments left (l) and right (r)
 # of the knot. Unknowns are interleaved (v_k, a_k); row v_k is the jump of the snap at knot k
 # and row a_k the jump of the jerk (C4 and C3 continuity). The matrix is the Hessian of the
 # integral of jerk^2 over the Hermite-quintic parameters, hence symmetric positive definite:
-#   v_k: 168 g3[k-1] v[k-1] + 24 g2[k-1] a[k-1] + 192 (g3[k-1] + g3[k]) v[k]
-#        + 36 (g2[k] - g2[k-1]) a[k] + 168 g3[k] v[k+1] - 24 g2[k] a[k+1]
-#        = 360 (g^4 D)[k-1] + 360 (g^4 D)[k]
-#   a_k: -24 g2[k-1] v[k-1] - 3 g[k-1] a[k-1] + 36 (g2[k] - g2[k-1]) v[k]
-#        + 9 (g[k-1] + g[k]) a[k] + 24 g2[k] v[k+1] - 3 g[k] a[k+1]
-#        = 60 (g^3 D)[k] - 60 (g^3 D)[k-1]
-# with D the position step of a segment. Output columns, as (band row, unknown) pairs of the
-# upper band: diagonal (v, a), offset 1 (A[a_{k-1}, v_k], A[v_k, a_k]), offset 2
-# (A[v_{k-1}, v_k], A[a_{k-1}, a_k]), offset 3 (0, A[v_{k-1}, a_k]).
-_QUINTIC_BAND = np.array(
-    [
-        # gl, g2l, g3l,  gr, g2r, g3r
-        [0.0, 0.0, 192.0, 0.0, 0.0, 192.0],
-        [9.0, 0.0, 0.0, 9.0, 0.0, 0.0],
-        [0.0, 24.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, -36.0, 0.0, 0.0, 36.0, 0.0],
-        [0.0, 0.0, 168.0, 0.0, 0.0, 0.0],
-        [-3.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, -24.0, 0.0, 0.0, 0.0, 0.0],
-    ]
-).T
-# Segment power coefficients d_0..d_p in tau = (t - t_i) / dt_i from the Hermite data
-# [q_i, D_i, dt v_i, dt^2 a_i, dt v_{i+1}, dt^2 a_{i+1}] (quintic) or [q_i, D_i, dt v_i,
-# dt v_{i+1}] (cubic).
-_QUINTIC_HERMITE = np.array(
-    [
-        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
-        [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
-        [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
-        [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
-        [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
-    ]
-)
-_CUBIC_HERMITE = np.array(
-    [
-        [1.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 3.0, -2.0],
-        [0.0, 1.0, -2.0, 1.0],
-        [0.0, 0.0, -1.0, 1.0],
-    ]
-)
-_RANGE = np.arange(8, dtype=float)
-_COLUMN = _RANGE[:, None]
-_RHS_LEFT = np.array([360.0, -60.0])
-_RHS_RIGHT = np.array([360.0, 60.0])
+#   v_k: 168 g3l v[k-1] + 24 g2l a[k-1] + 192 (g3l + g3r) v[k] + 36 (g2r - g2l) a[k]
+#        + 168 g3r v[k+1] - 24 g2r a[k+1] = 360 (g^4 D)[k-1] + 360 (g^4 D)[k]
+#   a_k: -24 g2l v[k-1] - 3 gl a[k-1] + 36 (g2r - g2l) v[k] + 9 (gl + gr) a[k]
+#        + 24 g2r v[k+1] - 3 gr a[k+1] = 60 (g^3 D)[k] - 60 (g^3 D)[k-1]
+# with D the position step of a segment. Segment power coefficients in tau = (t - t_i) / dt_i
+# follow from the Hermite data [q_i, D_i, dt v_i, dt^2 a_i, dt v_{i+1}, dt^2 a_{i+1}].
+
+
+@njit
+def _quintic_solve(
+    q: FloatArray, ends: FloatArray, zero_ends: bool, h: FloatArray, band: FloatArray,
+    rhs: FloatArray, cp: FloatArray, cb: int,
+) -> tuple[int, float]:
+    """Segment coefficients of the quintic for intervals h (m,), into cp[:, :, cb, :].
+
+    Args:
+        q: via points, joint-major (n, m + 1) [rad].
+        ends: v0, a0, v1, a1 per joint (4, n).
+        zero_ends: all of ``ends`` are zero (rest to rest).
+        h: the candidate's intervals (m,) [s].
+        band: scratch (4, 2 (m - 1)): the band, then its Cholesky factor.
+        rhs: scratch (2 (m - 1), n): the right-hand sides, then the solution.
+        cp: output coefficients (6, n, B, m).
+        cb: the candidate's column of cp.
+
+    Returns:
+        (info, estimate): info 0, or the 1-based row where the banded Cholesky factorisation
+        met a pivot <= 0 or NaN (LAPACK's convention); the estimated condition number of the
+        Jacobi-scaled system, 1 / its smallest pivot ``u_jj^2 / a_jj``.
+
+    The system is symmetric positive definite of bandwidth 3 and the same for every joint:
+    one banded Cholesky factorisation (upper band ``band[d, c] = U[c - d, c]``) and one
+    solve per joint. No explicit Jacobi scaling: Cholesky's rounding errors are governed by
+    the condition number of the Jacobi-scaled matrix whether or not it is scaled (van der
+    Sluis, Demmel).
+    """
+    n, m = q.shape[0], h.shape[0]
+    nu = 2 * (m - 1)
+    smallest = math.inf
+    if nu > 0:
+        for i in range(m - 1):  # knot k = i + 1: columns 2i (v_k), 2i + 1 (a_k)
+            gl, gr = 1.0 / h[i], 1.0 / h[i + 1]
+            g2l, g2r = gl * gl, gr * gr
+            g3l, g3r = math.pow(gl, 3.0), math.pow(gr, 3.0)
+            g4l, g4r = math.pow(gl, 4.0), math.pow(gr, 4.0)
+            c = 2 * i
+            band[0, c] = 192.0 * g3l + 192.0 * g3r
+            band[0, c + 1] = 9.0 * gl + 9.0 * gr
+            band[1, c + 1] = 36.0 * g2r - 36.0 * g2l
+            first = i > 0  # knot 1 couples to the boundary (moved to the right-hand side)
+            band[1, c] = 24.0 * g2l if first else 0.0
+            band[2, c] = 168.0 * g3l if first else 0.0
+            band[2, c + 1] = -3.0 * gl if first else 0.0
+            band[3, c] = 0.0
+            band[3, c + 1] = -24.0 * g2l if first else 0.0
+            for jj in range(n):
+                dl, dr = q[jj, i + 1] - q[jj, i], q[jj, i + 2] - q[jj, i + 1]
+                rhs[c, jj] = (dl * g4l) * 360.0 + (dr * g4r) * 360.0
+                rhs[c + 1, jj] = (dl * g3l) * -60.0 + (dr * g3r) * 60.0
+        if not zero_ends:  # known boundary derivatives move to the right-hand side
+            g0, gm = 1.0 / h[0], 1.0 / h[m - 1]
+            g20, g2m = g0 * g0, gm * gm
+            g30, g3m = math.pow(g0, 3.0), math.pow(gm, 3.0)
+            for jj in range(n):
+                v0, a0, v1, a1 = ends[0, jj], ends[1, jj], ends[2, jj], ends[3, jj]
+                rhs[0, jj] -= 168.0 * g30 * v0 + 24.0 * g20 * a0
+                rhs[1, jj] -= -24.0 * g20 * v0 - 3.0 * g0 * a0
+                rhs[nu - 2, jj] -= 168.0 * g3m * v1 - 24.0 * g2m * a1
+                rhs[nu - 1, jj] -= 24.0 * g2m * v1 - 3.0 * gm * a1
+        for c in range(nu):  # banded Cholesky, column by column (left-looking)
+            for d in range(min(3, c), 0, -1):
+                r = c - d
+                s = band[d, c]
+                for t in range(max(0, c - 3), r):
+                    s -= band[r - t, r] * band[c - t, c]
+                band[d, c] = s / band[0, r]
+            diag = band[0, c]
+            s = diag
+            for d in range(1, min(3, c) + 1):
+                s -= band[d, c] * band[d, c]
+            if not s > 0.0:  # not positive definite, or NaN
+                return c + 1, math.inf
+            band[0, c] = math.sqrt(s)
+            pivot = band[0, c] * band[0, c] / diag
+            smallest = pivot if pivot < smallest else smallest
+        for jj in range(n):  # U^T y = b, then U x = y
+            for c in range(nu):
+                s = rhs[c, jj]
+                for d in range(1, min(3, c) + 1):
+                    s -= band[d, c] * rhs[c - d, jj]
+                rhs[c, jj] = s / band[0, c]
+            for c in range(nu - 1, -1, -1):
+                s = rhs[c, jj]
+                for d in range(1, min(3, nu - 1 - c) + 1):
+                    s -= band[d, c + d] * rhs[c + d, jj]
+                rhs[c, jj] = s / band[0, c]
+    for jj in range(n):
+        for i in range(m):
+            hi = h[i]
+            h2 = hi * hi
+            if i == 0:
+                v_l, a_l = ends[0, jj], ends[1, jj]
+            else:
+                v_l, a_l = rhs[2 * i - 2, jj], rhs[2 * i - 1, jj]
+            if i == m - 1:
+                v_r, a_r = ends[2, jj], ends[3, jj]
+            else:
+                v_r, a_r = rhs[2 * i, jj], rhs[2 * i + 1, jj]
+            hv0, h2a0, hv1, h2a1 = v_l * hi, a_l * h2, v_r * hi, a_r * h2
+            dq = q[jj, i + 1] - q[jj, i]
+            cp[0, jj, cb, i] = q[jj, i]
+            cp[1, jj, cb, i] = hv0
+            cp[2, jj, cb, i] = 0.5 * h2a0
+            cp[3, jj, cb, i] = (-6.0 * hv0 - 1.5 * h2a0 - 4.0 * hv1 + 0.5 * h2a1) + 10.0 * dq
+            cp[4, jj, cb, i] = (8.0 * hv0 + 1.5 * h2a0 + 7.0 * hv1 - h2a1) - 15.0 * dq
+            cp[5, jj, cb, i] = (-3.0 * hv0 - 0.5 * h2a0 - 3.0 * hv1 + 0.5 * h2a1) + 6.0 * dq
+    return 0, 1.0 / smallest if smallest < math.inf else 1.0
+
+
+@njit
+def _cubic_solve(
+    q: FloatArray, ends: FloatArray, zero_ends: bool, h: FloatArray, diag: FloatArray,
+    rhs: FloatArray, cp: FloatArray, cb: int,
+) -> int:
+    """Segment coefficients of the paper's cubic for intervals h (m,), into cp[:, :, cb, :].
+
+    Like `_quintic_solve` (diag: scratch (2, m - 1)); returns LAPACK's info (0: solved).
+    Row k, from a continuous acceleration at knot k:
+    ``g[k-1] v[k-1] + 2 (g[k-1] + g[k]) v[k] + g[k] v[k+1] = 3 (g^2 D)[k-1] + 3 (g^2 D)[k]``.
+    Strictly diagonally dominant (factor 2): LDL^T without pivoting is stable and the
+    Jacobi-scaled matrix has condition number <= 3 whatever the intervals.
+    """
+    n, m = q.shape[0], h.shape[0]
+    nu = m - 1
+    if nu > 0:
+        for i in range(nu):
+            gl, gr = 1.0 / h[i], 1.0 / h[i + 1]
+            diag[0, i] = 2.0 * (gl + gr)
+            diag[1, i] = gr  # coupling of rows i and i + 1
+            for jj in range(n):
+                dl, dr = q[jj, i + 1] - q[jj, i], q[jj, i + 2] - q[jj, i + 1]
+                rhs[i, jj] = 3.0 * ((gl * gl) * dl + (gr * gr) * dr)
+        if not zero_ends:
+            g0, gm = 1.0 / h[0], 1.0 / h[m - 1]
+            for jj in range(n):
+                rhs[0, jj] -= g0 * ends[0, jj]
+                rhs[nu - 1, jj] -= gm * ends[2, jj]
+        for i in range(nu):  # LDL^T (LAPACK dpttrf): a pivot <= 0 fails (NaN passes)
+            if diag[0, i] <= 0.0:
+                return i + 1
+            if i < nu - 1:
+                e = diag[1, i]
+                diag[1, i] = e / diag[0, i]
+                diag[0, i + 1] -= diag[1, i] * e
+        for jj in range(n):  # (dpttrs)
+            for i in range(1, nu):
+                rhs[i, jj] -= rhs[i - 1, jj] * diag[1, i - 1]
+            rhs[nu - 1, jj] /= diag[0, nu - 1]
+            for i in range(nu - 2, -1, -1):
+                rhs[i, jj] = rhs[i, jj] / diag[0, i] - rhs[i + 1, jj] * diag[1, i]
+    for jj in range(n):
+        for i in range(m):
+            hi = h[i]
+            v_l = ends[0, jj] if i == 0 else rhs[i - 1, jj]
+            v_r = ends[2, jj] if i == m - 1 else rhs[i, jj]
+            hv0, hv1 = v_l * hi, v_r * hi
+            dq = q[jj, i + 1] - q[jj, i]
+            cp[0, jj, cb, i] = q[jj, i]
+            cp[1, jj, cb, i] = hv0
+            cp[2, jj, cb, i] = (-2.0 * hv0 - hv1) + 3.0 * dq
+            cp[3, jj, cb, i] = (hv0 + hv1) - 2.0 * dq
+    return 0
+
+
+def _solve_message(degree: int, info: int) -> str:
+    """The message of a failed factorisation (info: LAPACK's, in the stacked batch)."""
+    if degree == 5:
+        return (
+            "ill-conditioned intervals: the quintic spline system is numerically singular "
+            f"(LAPACK info {info}); make the intervals less disparate"
+        )
+    return f"cubic spline system could not be solved (LAPACK info {info})"
+
+
+def _condition_message(estimate: FloatArray, batched: bool) -> str:
+    """The message for quintic systems whose condition estimate is above `_PIVOT_LIMIT`."""
+    bad = ~(estimate <= _PIVOT_LIMIT)
+    return (
+        "ill-conditioned intervals: the quintic spline system has an estimated condition "
+        f"number above {_PIVOT_LIMIT:g} (worst {np.nanmax(estimate):.3g}); make the intervals "
+        "less disparate" + _bad_rows_message(bad, batched)
+    )
+
+
 class _Hermite:
     """Segment polynomials of the interpolating spline for a batch of interval vectors.
 
-    Layout is joint-major: per-segment arrays are (n_joints, B, m), so one LAPACK call with
-    the joints as right-hand sides solves every candidate of the batch at once.
+    Built once for fixed via points and boundary; `coefficients` runs the compiled solve
+    (:mod:`hstraj.spline.compiled`) for any batch of intervals.
     """
 
     def __init__(
@@ -268,117 +413,25 @@ class _Hermite:
         self.degree = degree
         self.m = q.shape[0] - 1
         self.n = q.shape[1]
-        qt = np.ascontiguousarray(q.T)  # (n, m + 1)
-        self.q_left = qt[:, None, :-1, None]  # (n, 1, m, 1)
-        self.delta = (qt[:, 1:] - qt[:, :-1])[:, None, :]  # (n, 1, m)
-        ends = (v0, a0, v1, a1) if degree == 5 else (v0, v1)
-        self.knot_start = np.stack(ends[: len(ends) // 2], axis=-1)[:, None, :]  # (n, 1, c)
-        self.knot_end = np.stack(ends[len(ends) // 2 :], axis=-1)[:, None, :]
-        self.zero_ends = not any(np.any(e) for e in ends)
-        # The coefficients are linear in [q_i, D_i] (fixed) and the scaled knot derivatives.
-        table = _QUINTIC_HERMITE if degree == 5 else _CUBIC_HERMITE
-        fixed = np.stack((self.q_left[..., 0], self.delta), axis=-1)  # (n, 1, m, 2)
-        self.static = np.moveaxis(fixed @ table[:2], -1, 0).copy()  # (p + 1, n, 1, m)
-        self.table_dynamic = table[2:]
-        self.v0, self.a0, self.v1, self.a1 = (e[:, None] for e in (v0, a0, v1, a1))  # (n, 1)
+        self.q = np.ascontiguousarray(q.T, dtype=float)  # (n, m + 1)
+        self.ends = np.ascontiguousarray(np.stack((v0, a0, v1, a1)), dtype=float)  # (4, n)
+        self.zero_ends = not np.any(self.ends)
+        self.kind = 1  # the solve of `hstraj.spline.compiled.run_quintic` / `run_cubic`
 
-    def _cubic_knots(self, g: FloatArray, batched: bool) -> FloatArray:
-        """Interior knot velocities (n, B, m - 1) [rad/s] (C2 at the knots)."""
-        n, (bsz, m) = self.n, g.shape
-        # Row k, from a continuous acceleration at knot k:
-        # g[k-1] v[k-1] + 2 (g[k-1] + g[k]) v[k] + g[k] v[k+1] = 3 (g^2 D)[k-1] + 3 (g^2 D)[k]
-        g2d = (g * g) * self.delta  # (n, B, m)
-        rhs = 3.0 * (g2d[:, :, :-1] + g2d[:, :, 1:])
-        if not self.zero_ends:
-            rhs[:, :, 0] -= g[:, 0] * self.v0
-            rhs[:, :, -1] -= g[:, -1] * self.v1
-        diag = 2.0 * (g[:, :-1] + g[:, 1:]).ravel()
-        off = g[:, 1:].copy()
-        off[:, -1] = 0.0  # no coupling across candidates
-        b = rhs.reshape(n, -1).T
-        # Strictly diagonally dominant (factor 2): LDL^T without pivoting is stable and the
-        # Jacobi-scaled matrix has condition number <= 3 whatever the intervals.
-        if diag.size == 1:  # f2py refuses the empty off-diagonal
-            x, info = b / diag[0], 0
-        else:
-            _, _, x, info = lapack.dptsv(
-                diag, off.ravel()[:-1], b, overwrite_d=1, overwrite_e=1, overwrite_b=1
-            )
-        if info != 0:
-            raise SplineError(f"cubic spline system could not be solved (LAPACK info {info})")
-        return x.T.reshape(n, bsz, m - 1, 1)
-
-    def _quintic_knots(self, g: FloatArray, batched: bool) -> FloatArray:
-        """Interior knot velocities and accelerations (n, B, m - 1, 2) (C4 at the knots)."""
-        n, (bsz, m) = self.n, g.shape
-        gp = g[:, :, None] ** _RANGE[1:5]  # g, g^2, g^3, g^4: (B, m, 4)
-        feats = np.concatenate((gp[:, :-1, :3], gp[:, 1:, :3]), axis=-1)
-        band = (feats.reshape(-1, 6) @ _QUINTIC_BAND).reshape(bsz, m - 1, 4, 2)
-        band = band.transpose(2, 0, 1, 3)  # (4: diag, off1, off2, off3; B; m-1; 2: v, a)
-        band[1:, :, 0, 0] = 0.0  # knot 1 couples to the boundary (moved to the rhs), and the
-        band[2:, :, 0, 1] = 0.0  # stacked band must not couple to the previous candidate
-        band = band.reshape(4, -1)
-        diag = band[0].copy()
-        # Upper band storage for dpbsv: ab[3 - d, j] = A[j - d, j] is band[d, j]. No explicit
-        # Jacobi scaling: Cholesky's rounding errors are governed by the condition number of
-        # the Jacobi-scaled matrix whether or not it is scaled (van der Sluis, Demmel).
-        ab = band[::-1]
-        seg = self.delta[..., None] * gp[:, :, 3:1:-1]  # (n, B, m, 2): g^4 D, g^3 D
-        rhs = seg[:, :, :-1] * _RHS_LEFT
-        rhs += seg[:, :, 1:] * _RHS_RIGHT
-        if not self.zero_ends:  # known boundary derivatives move to the right-hand side
-            v0, a0, v1, a1 = self.v0, self.a0, self.v1, self.a1
-            g2, g3 = gp[:, :, 1], gp[:, :, 2]
-            rhs[:, :, 0, 0] -= 168.0 * g3[:, 0] * v0 + 24.0 * g2[:, 0] * a0
-            rhs[:, :, 0, 1] -= -24.0 * g2[:, 0] * v0 - 3.0 * g[:, 0] * a0
-            rhs[:, :, -1, 0] -= 168.0 * g3[:, -1] * v1 - 24.0 * g2[:, -1] * a1
-            rhs[:, :, -1, 1] -= 24.0 * g2[:, -1] * v1 - 3.0 * g[:, -1] * a1
-        rhs = rhs.reshape(n, -1)
-        factor, x, info = lapack.dpbsv(ab, rhs.T, lower=0, overwrite_ab=1, overwrite_b=1)
-        if info != 0:
-            raise SplineError(
-                "ill-conditioned intervals: the quintic spline system is numerically "
-                f"singular (LAPACK info {info}); make the intervals less disparate"
-            )
-        # Pivots of the Jacobi-scaled matrix, u_jj^2 / a_jj: 1 / min pivot bounds its 2-norm
-        # condition number from below.
-        pivots = factor[3] * factor[3]
-        pivots /= diag
-        if not np.minimum.reduce(pivots, axis=None) * _PIVOT_LIMIT >= 1.0:  # False for NaN
-            estimate = 1.0 / np.minimum.reduce(pivots.reshape(bsz, -1), axis=1)
-            bad = ~(estimate <= _PIVOT_LIMIT)
-            raise SplineError(
-                "ill-conditioned intervals: the quintic spline system has an estimated "
-                f"condition number above {_PIVOT_LIMIT:g} (worst {np.nanmax(estimate):.3g}); "
-                "make the intervals less disparate" + _bad_rows_message(bad, batched)
-            )
-        return x.T.reshape(n, bsz, m - 1, 2)
+    def pieces(self, dt: FloatArray) -> FloatArray:
+        """Piece durations (B, m) [s]: the intervals themselves."""
+        return dt
 
     def coefficients(self, dt: FloatArray, batched: bool) -> FloatArray:
         """Per-segment power coefficients in ``tau = (t - t_i) / dt_i`` for dt (B, m).
 
         Returns:
             (p + 1, n, B, m) with ``q(t_i + tau dt_i) = sum_k d_k tau^k``.
+
+        Raises:
+            SplineError: a system that cannot be solved, or an ill-conditioned quintic
+                (the batch rows in the message when ``batched``).
         """
-        n, m, p = self.n, self.m, self.degree
-        bsz = dt.shape[0]
-        c = 2 if p == 5 else 1  # knot derivatives per knot
-        if self.zero_ends:
-            knots = np.zeros((n, bsz, m + 1, c))
-        else:
-            knots = np.empty((n, bsz, m + 1, c))
-            knots[:, :, 0] = self.knot_start
-            knots[:, :, m] = self.knot_end
-        if m > 1:
-            g = 1.0 / dt
-            knots[:, :, 1:m] = self._quintic_knots(g, batched) if p == 5 else self._cubic_knots(
-                g, batched
-            )
-        hs = dt[:, :, None, None] ** _RANGE[1 : c + 1]  # dt, dt^2: (B, m, 1, c)
-        # Both ends of every segment, (n, B, m, 2, c): a view of overlapping windows.
-        st = knots.strides
-        ends = np.ndarray((n, bsz, m, 2, c), float, knots, 0, st[:3] + st[2:])
-        feats = ends * hs  # [v_i dt, a_i dt^2, v_i+1 dt, a_i+1 dt^2]
-        cp = (self.table_dynamic.T @ feats.reshape(-1, 2 * c).T).reshape(p + 1, n, bsz, m)
-        cp += self.static
-        return cp
+        from hstraj.spline.compiled import solve_coefficients
+
+        return solve_coefficients(self, dt, batched)

@@ -1,4 +1,4 @@
-"""Exact peaks of piecewise polynomials: the kernels behind every peak of hstraj.
+"""Exact peaks of piecewise polynomials: the compiled kernels behind every peak of hstraj.
 
 Peaks are exact, not sampled: on each segment the derivative of interest is a polynomial, so
 its extremes lie at the segment ends or at real roots of the next derivative. Roots of
@@ -6,26 +6,21 @@ polynomials of degree <= 2 are closed form; roots of the cubic acceleration and 
 velocity of a quintic are found by Newton's method on sub-intervals where the function is
 monotone and of one convexity (split at the roots of its first and second derivative, which
 are known from the step before), so that the iterates stay in their bracket and converge
-monotonically (see ``_newton``). Everything is vectorised over candidates, segments and
-joints; the only Python loops run over Newton iterations and polynomial degrees.
+monotonically (see ``_newton``).
 
-The optimizers often evaluate one candidate at a time, whose arrays hold a few dozen values:
-there numpy's fixed cost per call, not arithmetic, sets the time. So the kernels keep the
-number of numpy calls low: a polynomial and its derivative are evaluated together (stacked
-Horner), coefficients are tiled to the shape of the points rather than broadcast (numpy's
-broadcasting machinery costs more than the arithmetic on short arrays), short Newton
-problems iterate on every bracket under a mask instead of gathering the ones with a root,
-and Newton starts from a quadratic model that usually needs three evaluations.
+The kernels work on one segment at a time, compiled by numba (:mod:`hstraj.spline.jit`): a
+segment costs a few hundred nanoseconds, so one candidate of a few dozen segments is
+microseconds. :mod:`hstraj.spline.compiled` loops them over the joints, segments and
+candidates of a batch; `_peaks_from_coefficients` runs them on given coefficients (a built
+trajectory, the B-spline form).
 
-The input is the normalized segment coefficients of :meth:`_Hermite.coefficients
-<hstraj.spline.hermite._Hermite.coefficients>` (the same numbers that a
-:class:`~hstraj.spline.piecewise.PiecewisePolynomial` holds).
+The input is the normalized segment coefficients ``q(t_i + tau dt_i) = sum_k d_k tau^k``
+(the same numbers that a :class:`~hstraj.spline.piecewise.PiecewisePolynomial` holds).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Literal, overload
 
 import numpy as np
@@ -33,11 +28,12 @@ from numpy.typing import NDArray
 
 from hstraj.errors import SplineError
 from hstraj.spline.hermite import _bad_rows_message
+from hstraj.spline.jit import njit
 
 FloatArray = NDArray[np.float64]
 
 # Rounding of a Horner evaluation on [0, 1], relative to the sum of |coefficients|.
-_EVAL_NOISE = 16.0 * np.finfo(float).eps
+_EVAL_NOISE = 16.0 * float(np.finfo(float).eps)
 _NEWTON_MAX_ITER = 80
 # Newton stops once its estimate of the remaining change of the peak value, before the last
 # step, is below this fraction of the value's variation over the bracket (after the step the
@@ -46,123 +42,56 @@ _NEWTON_RTOL = 1e-10
 # Newton iterations before the first convergence test (the step from the starting point,
 # then at least one monotone step).
 _NEWTON_FORCED = 2
-# Problems with more brackets than this go on with the unfinished entries alone once they
-# are at most half; smaller ones iterate on all (fewer numpy calls than gathering).
-_NEWTON_SHRINK = 256
+# Acceleration pieces of a quintic between consecutive breakpoints b0..b4: the flat end (a
+# jerk root: b1 for the first two pieces, b3 for the last two) and the other end.
+_A_FLAT = np.array([1, 1, 3, 3])
+_A_OTHER = np.array([0, 2, 2, 4])
+# Scratch layout of `_quintic_segment` (offsets into a float array of _WORK entries):
+# breakpoints (5), acceleration and jerk there (5 + 5), merged breakpoints (9), velocity and
+# acceleration there (9 + 9).
+_BP, _ACC, _JERK, _BP9, _VEL9, _ACC9, _WORK = 0, 5, 10, 15, 24, 33, 42
 
 
-# Derivative coefficients of a quintic d_0..d_5 by power, laid out for stacked evaluations
-# of a polynomial and its derivative: rows (acceleration_k, jerk_k), k = 0..3, then
-# (velocity_k, acceleration_k), k = 0..4, with zeros for the missing top coefficients; then
-# -j_1 / 2.
-_QUINTIC_DERIVATIVES = np.zeros((19, 6))
-_QUINTIC_DERIVATIVES[18, 4] = -12.0  # and -j_1 / 2, for the jerk roots
-for _k in range(5):
-    _QUINTIC_DERIVATIVES[8 + 2 * _k, _k + 1] = _k + 1  # velocity
-    if _k < 4:  # acceleration
-        _QUINTIC_DERIVATIVES[2 * _k, _k + 2] = (_k + 1) * (_k + 2)
-        _QUINTIC_DERIVATIVES[9 + 2 * _k, _k + 2] = (_k + 1) * (_k + 2)
-    if _k < 3:  # jerk
-        _QUINTIC_DERIVATIVES[2 * _k + 1, _k + 3] = (_k + 1) * (_k + 2) * (_k + 3)
-del _k
-# Rounding bounds of the acceleration and velocity of a quintic evaluated on [0, 1], from the
-# absolute values of its coefficients d_0..d_5: _EVAL_NOISE times the sum of the absolute
-# values of the derivative's coefficients. The tiled version repeats them for the 5
-# breakpoints (acceleration) and the 9 merged breakpoints (velocity) of _quintic_peaks.
-_QUINTIC_NOISE = _EVAL_NOISE * np.abs(np.stack(
-    (_QUINTIC_DERIVATIVES[0:8:2].sum(axis=0), _QUINTIC_DERIVATIVES[8:18:2].sum(axis=0))
-))
-_QUINTIC_NOISE_TILED = np.repeat(_QUINTIC_NOISE, [5, 9], axis=0)
-_RANGE = np.arange(8, dtype=float)
-_COLUMN = _RANGE[:, None]
+# Helpers are written out where they are used (Horner sums, clipping to [0, 1], copysign):
+# every compiled function costs numba a fixed share of the first run's compilation, and a
+# callee is re-optimised inside each caller. The notation in the comments:
+#   clip01(x): x clipped to [0, 1], NaN -> 1 and -inf -> 0 (roots that do not exist);
+#   signed(x, s): |x| with the sign of s (math.copysign, which numba cannot cache);
+#   maxabs(peak, v): max(peak, |v|), NaN-propagating (a NaN peak makes the peaks non-finite).
 
 
-def _clip01(x: FloatArray) -> FloatArray:
-    """Clip to [0, 1]; NaN goes to 1 and -inf to 0 (roots that do not exist)."""
-    return np.fmax(np.fmin(x, 1.0), 0.0)
-
-
-def _horner(
-    c: FloatArray | Sequence[FloatArray], x: FloatArray, out: FloatArray | None = None
-) -> FloatArray:
-    """Polynomial values ``sum_k c[k] x^k``; coefficients c[0..d] broadcast with x."""
-    deg = len(c) - 1
-    acc = c[deg] * x
-    for k in range(deg - 1, 0, -1):
-        acc += c[k]
-        acc *= x
-    if out is None:
-        acc += c[0]
-        return acc
-    return np.add(acc, c[0], out=out)
-
-
-# The arrays of one candidate are short, and numpy's broadcasting then costs more than the
-# arithmetic: operands with fewer values than this are tiled to a common shape instead.
-_TILE_BELOW = 2048
-
-
-def _tiled(c2: FloatArray, points: int) -> FloatArray:
-    """Coefficients (d + 1, 2, R) repeated for ``points`` evaluation points per segment.
-
-    Returns (d + 1, 2, points, R): a copy for short arrays, a broadcasting view otherwise.
-    """
-    if points * c2.shape[-1] >= _TILE_BELOW:
-        return c2[:, :, None, :]
-    return c2[:, :, None, :].repeat(points, axis=2)
-
-
-def _paired(x: FloatArray) -> FloatArray:
-    """Two copies of x (2, ...), for a stacked evaluation of f and f'; x itself if long."""
-    if x.size >= _TILE_BELOW:
-        return x
-    return np.array((x, x))
-
-
+@njit
 def _newton(
-    c2: FloatArray | Sequence[FloatArray],
-    e: FloatArray,
-    o: FloatArray,
-    fe: FloatArray,
-    fo: FloatArray,
-    de: FloatArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    solve: NDArray[np.bool_] | None = None,
-) -> FloatArray:
-    """The root of f in each bracket with ends e, o where fe * fo < 0.
+    f: tuple[float, float, float, float, float],
+    df: tuple[float, float, float, float, float],
+    e: float, o: float, fe: float, fo: float, de: float, lo: float, hi: float,
+) -> float:
+    """The root of f in the bracket with ends e, o where fe * fo < 0.
 
     Args:
-        c2: coefficients (d + 1, 2, E) of f and of f' (f' padded with a zero top row), or
-            the sequence of its d + 1 rows.
-        e: the flat end of each bracket (E,): the end with the smaller |f'| where the
-            caller knows it (a jerk or acceleration root), else either end.
-        o: the other end (E,).
-        fe: f at e (E,).
-        fo: f at o (E,).
-        de: f' at e (E,).
-        lo: the lower end of each bracket, ``min(e, o)`` (E,).
-        hi: the upper end, ``max(e, o)`` (E,).
-        solve: boolean mask (E,) of the brackets to solve (all when None); the others get
-            some point of their bracket and cost no iterations.
+        f: coefficients f_0..f_4 of f by power (the top one zero for a cubic).
+        df: coefficients of f' (its top one zero).
+        e: the flat end of the bracket: the end with the smaller |f'| (a root of f').
+        o: the other end.
+        fe: f at e.
+        fo: f at o.
+        de: f' at e.
+        lo: the lower end of the bracket, ``min(e, o)``.
+        hi: the upper end, ``max(e, o)``.
 
-    Returns:
-        The roots (E,), each in its bracket.
-
-    On each bracket f is monotone and of one convexity. The first iterate is the root of
-    the quadratic that matches f at both ends and f' at the flat end (where Newton from afar
+    On the bracket f is monotone and of one convexity. The first iterate is the root of the
+    quadratic that matches f at both ends and f' at the flat end (where Newton from afar
     would only halve its distance to a root nearby each step). Its Newton step lands on the
     Fourier side of the root (where f f'' > 0), or beyond the bracket and is clipped to the
     bracket end on that side, because the tangent of a convex function lies below it; from
     there Newton's iterates stay on that side and converge monotonically. The result is
     clipped to the bracket against rounding.
 
-    The root is wanted for the value of the antiderivative F there (a peak of F), so an entry
-    stops once the Newton estimate of the remaining change of F, ``|f * step|``, is below
-    ``_NEWTON_RTOL`` of F's variation over the bracket; simple roots take three evaluations
-    and near-multiple roots (where F is flat) stop before the root itself is resolved.
-    Short problems iterate on every entry until all are done (fewer numpy calls); long ones
-    go on with the unfinished entries alone once they are at most half.
+    The root is wanted for the value of the antiderivative F there (a peak of F), so the
+    iteration stops once the Newton estimate of the remaining change of F, ``|f * step|``,
+    is below ``_NEWTON_RTOL`` of F's variation over the bracket; simple roots take three
+    evaluations and near-multiple roots (where F is flat) stop before the root itself is
+    resolved.
     """
     w = o - e  # signed: the model's variable t runs from e (t = 0) to o (t = 1)
     rise = fo - fe
@@ -171,305 +100,157 @@ def _newton(
     # t = -2 fe / (b + sign(fo) sqrt(b^2 - 4 (rise - b) fe)). Rounding may put it just
     # outside [0, 1]; the first step is clipped to the bracket anyway.
     fe2 = fe + fe
-    k = rise - b
-    k *= fe2
+    k = (rise - b) * fe2
     k += k
-    disc = b * b
-    disc -= k
-    den = np.copysign(np.sqrt(disc), fo)
-    den += b
-    x = fe2 * w
-    x /= den
-    x = e - x
-    tol = np.abs(rise * w)  # between max(|fe|, |fo|) |w| and twice that
-    tol *= _NEWTON_RTOL / 2
-    if solve is not None:
-        tol /= solve  # unsolved entries: inf, done at once
-    lo0, hi0 = lo, hi
-    rows = [c2[k] for k in range(len(c2))]
-    xx = _paired(x)
-    result = x
-    active: NDArray[np.intp] | None = None
+    root = math.sqrt(b * b - k)
+    den = (-root if fo < 0.0 else root) + b
+    x = e - (fe2 * w) / den
+    tol = abs(rise * w) * (_NEWTON_RTOL / 2)
+    f0, f1, f2, f3, f4 = f
+    g0, g1, g2, g3, g4 = df
     for it in range(_NEWTON_MAX_ITER):
-        fd = _horner(rows, xx)
-        f = fd[0]
-        step = f / fd[1]
+        fx = (((f4 * x + f3) * x + f2) * x + f1) * x + f0
+        step = fx / ((((g4 * x + g3) * x + g2) * x + g1) * x + g0)
+        x = x - step
         if it == 0:  # the start's step may leave the bracket; later ones stay inside
-            xx = _paired(np.fmin(np.fmax(x - step, lo), hi))  # NaN (0 / 0 at a double root) -> lo
-        else:
-            xx = xx - step
-        if it < _NEWTON_FORCED:
-            continue
-        undone = (np.abs(f * step) > tol).nonzero()[0]  # NaN (f = f' = 0) counts as done
-        x = xx[0] if xx.ndim > step.ndim else xx
-        if active is None:
-            result = x
-        else:
-            result[active] = x
-        if not undone.size:
+            x = x if x >= lo else lo  # NaN (0 / 0 at a double root) -> lo
+            x = x if x <= hi else hi
+        if it >= _NEWTON_FORCED and not abs(fx * step) > tol:  # NaN (f = f' = 0): done
             break
-        if x.size > _NEWTON_SHRINK and undone.size <= x.size // 2:
-            active = undone if active is None else active[undone]
-            xx = xx[..., undone]
-            tol = tol[undone]
-            rows = [r[..., undone] for r in rows]
-    return np.fmin(np.fmax(result, lo0), hi0)
+    x = x if x >= lo else lo
+    return x if x <= hi else hi
 
 
-def _reduce_runs(ufunc: np.ufunc, x: FloatArray, groups: int, out: FloatArray) -> None:
-    """``ufunc.reduce`` of x (R,) over each of ``groups`` consecutive runs, into out (groups).
-
-    numpy reduces a short, contiguous last axis slowly when there are many of them (tens of
-    nanoseconds a value); transposed to the first axis of a copy, the runs reduce fast.
-    """
-    runs = x.reshape(groups, -1)
-    flat = out.reshape(-1)  # a view: out is contiguous
-    if runs.shape[1] < 64 and runs.size > 256:
-        ufunc.reduce(np.ascontiguousarray(runs.T), out=flat)
-    else:
-        ufunc.reduce(runs, axis=1, out=flat)
-
-
-def _cubic_peaks(
-    cp: FloatArray,
-    groups: int,
-    ends: tuple[FloatArray, FloatArray] | None = None,
-    out: FloatArray | None = None,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Extremes of cubic segments, normalized units; cp (4, R), segments grouped by ``groups``.
-
-    Args:
-        cp: power coefficients (4, R) of R segments in the normalized variable tau.
-        groups: the segments form ``groups`` consecutive runs of equal length (the joints
-            of the candidates) over which the position extremes are taken.
-        ends: position minimum and maximum over each group's segment ends (groups,), when
-            known (the via points); None takes them from cp.
-        out: where to write the position min and max (2, groups), if given.
+@njit
+def _cubic_segment(
+    cp: FloatArray, j: int, b: int, i: int, use_ends: bool
+) -> tuple[float, float, float, float, float]:
+    """Extremes of the cubic cp[:, j, b, i] in normalized units (tau in [0, 1]).
 
     Returns:
-        position min and max per group (groups,), and the |velocity|, |acceleration|,
-        |jerk| maxima per segment (3, R), all in the normalized variable tau.
+        position min and max over the velocity roots (and the segment ends, unless
+        ``use_ends``: then the caller knows them), max |velocity|, |acceleration|, |jerk|.
     """
-    n_seg = cp.shape[1]
-    d1, d2, d3 = cp[1], cp[2], cp[3]
-    peaks = np.empty((3, n_seg))
+    d0, d1, d2, d3 = cp[0, j, b, i], cp[1, j, b, i], cp[2, j, b, i], cp[3, j, b, i]
     c2 = 3.0 * d3
-    np.abs(c2 + c2, out=peaks[2])  # jerk: constant per segment
+    jerk = abs(c2 + c2)  # constant per segment
     c1 = d2 + d2  # acceleration at the start, and the linear velocity coefficient
-    np.fmax(np.abs(c1), np.abs(c1 + (c2 + c2)), out=peaks[1])  # linear: the ends
-    # Velocity is quadratic: the ends and the vertex tau = -d2 / (3 d3).
-    tau = _clip01(-d2 / c2)
-    v_end = d1 + c1
-    v_end += c2
-    v_mid = c2 * tau
-    v_mid += c1
-    v_mid *= tau
-    v_mid += d1
-    np.fmax(np.fmax(np.abs(d1), np.abs(v_end)), np.abs(v_mid), out=peaks[0])
+    a1 = abs(c1 + (c2 + c2))
+    acc = a1 if (a1 > abs(c1) or a1 != a1) else abs(c1)  # linear: the ends
+    # Velocity is quadratic: the ends and the vertex tau = clip01(-d2 / (3 d3)).
+    tau = -d2 / c2
+    tau = 1.0 if (tau != tau or tau > 1.0) else (tau if tau > 0.0 else 0.0)
+    v_end = abs((d1 + c1) + c2)
+    v_mid = abs((c2 * tau + c1) * tau + d1)
+    vel = v_end if (v_end > abs(d1) or v_end != v_end) else abs(d1)
+    vel = v_mid if (v_mid > vel or v_mid != v_mid) else vel
     # Position: the ends and the real roots of the velocity (stable quadratic formula).
-    big = np.copysign(np.sqrt(c1 * c1 - 4.0 * c2 * d1), c1)
-    big += c1
-    big *= -0.5
-    n_pts = 4 if ends is None else 2
-    pts = np.empty((n_pts, n_seg))
-    if ends is None:
-        pts[2] = 0.0
-        pts[3] = 1.0
-    pts[0] = _clip01(big / c2)
-    pts[1] = _clip01(d1 / big)
-    coef = cp[:, None, :]
-    if n_pts * n_seg < _TILE_BELOW:
-        coef = coef.repeat(n_pts, axis=1)
-    pos = _horner(coef, pts)
-    pmin, pmax = np.empty((2, groups)) if out is None else out
-    _reduce_runs(np.minimum, np.minimum.reduce(pos), groups, pmin)
-    _reduce_runs(np.maximum, np.maximum.reduce(pos), groups, pmax)
-    if ends is not None:
-        np.fmin(pmin, ends[0], out=pmin)
-        np.fmax(pmax, ends[1], out=pmax)
-    return pmin, pmax, peaks
+    root = math.sqrt(c1 * c1 - 4.0 * c2 * d1)
+    big = -0.5 * ((-root if c1 < 0.0 else root) + c1)
+    r0, r1 = big / c2, d1 / big
+    r0 = 1.0 if (r0 != r0 or r0 > 1.0) else (r0 if r0 > 0.0 else 0.0)
+    r1 = 1.0 if (r1 != r1 or r1 > 1.0) else (r1 if r1 > 0.0 else 0.0)
+    p0 = ((d3 * r0 + d2) * r0 + d1) * r0 + d0
+    p1 = ((d3 * r1 + d2) * r1 + d1) * r1 + d0
+    lo, hi = min(p0, p1), max(p0, p1)
+    if not use_ends:
+        p_end = ((d0 + d1) + d2) + d3
+        lo, hi = min(lo, min(d0, p_end)), max(hi, max(d0, p_end))
+    return lo, hi, vel, acc, jerk
 
 
-def _quintic_derivatives(cp: FloatArray) -> FloatArray:
-    """Derivative coefficients (19, R) of quintic segments cp (6, R) (``_QUINTIC_DERIVATIVES``)."""
-    if cp.shape[1] <= 256:  # one product: fewer numpy calls
-        return _QUINTIC_DERIVATIVES @ cp
-    out = np.empty((19, cp.shape[1]))  # long arrays: a product would cost more than it saves
-    acc = out[0:8:2]
-    np.multiply(cp[2:], _ACC_FACTORS, out=acc)
-    np.multiply(acc[1:], _COLUMN[1:4], out=out[1:6:2])
-    np.multiply(cp[1:], _COLUMN[1:6], out=out[8:18:2])
-    out[9:17:2] = acc
-    out[7] = 0.0
-    out[17] = 0.0
-    np.multiply(out[3], -0.5, out=out[18])
-    return out
+@njit
+def _quintic_segment(
+    cp: FloatArray, j: int, b: int, i: int, use_ends: bool, work: FloatArray
+) -> tuple[float, float, float, float, float]:
+    """Extremes of the quintic cp[:, j, b, i], like `_cubic_segment`; work: scratch (_WORK,).
 
-
-def _pieces_tables(n_seg: int, pieces: int) -> tuple[NDArray[np.intp], ...]:
-    """Index tables for the pieces between consecutive breakpoints (pieces + 1, R).
-
-    For the flat index ``p * R + s`` of piece p of segment s: the flat indices into
-    (pieces + 1, R) of the piece's flat end and of its other end, and the segment s. The
-    flat end is an acceleration root (``pieces == 8``: row p + 1 for even p, p for odd p) or
-    a jerk root (``pieces == 4``: ``_A_FLAT_ROWS``).
+    Breakpoints 0 <= b1 <= b2 <= b3 <= 1, the sorted snap root (jerk extreme, acceleration
+    inflection) and jerk roots (acceleration extremes), split [0, 1] into pieces on which
+    the acceleration is monotone and of one convexity; its roots there (Newton) split them
+    again into pieces on which the velocity is, whose roots give the position extremes.
     """
-    key = (n_seg, pieces)
-    tables = _PIECES_TABLES.get(key)
-    if tables is None:
-        piece = np.repeat(np.arange(pieces), n_seg)
-        flat = np.arange(pieces * n_seg)
-        if pieces == 4:
-            e_row, o_row = _A_FLAT_ROWS[:4].take(piece), _A_OTHER_ROWS[:4].take(piece)
-        else:
-            odd = piece % 2
-            e_row, o_row = piece + 1 - odd, piece + odd
-        tables = (flat + n_seg * (e_row - piece), flat + n_seg * (o_row - piece), flat % n_seg)
-        for table in tables:
-            table.setflags(write=False)
-        if len(_PIECES_TABLES) < 64:
-            _PIECES_TABLES[key] = tables
-    return tables
-
-
-_PIECES_TABLES: dict[tuple[int, int], tuple[NDArray[np.intp], ...]] = {}
-_ENDS_01 = np.array([[0.0], [1.0]])
-_ACC_FACTORS = np.array([[2.0], [6.0], [12.0], [20.0]])  # (k + 1) (k + 2)
-# Acceleration pieces between consecutive breakpoints (5, R): rows of the flat end (a jerk
-# root: b1 for the first two pieces, b3 for the last two) and of the other end; a fifth,
-# empty piece [b4, b4] pads them to the shape of the breakpoints.
-_A_FLAT_ROWS = np.array([1, 1, 3, 3, 4])
-_A_OTHER_ROWS = np.array([0, 2, 2, 4, 4])
-
-
-# One function of ~100 lines on purpose: the optimizers' hot loop. Its stages (jerk, then
-# acceleration, then velocity extremes) share breakpoint arrays and scratch buffers that
-# helper functions would have to pass around or reallocate; every extra numpy call costs
-# ~1 us per candidate (see the module docstring), measured with benchmarks/bench_eval.py.
-def _quintic_peaks(
-    cp: FloatArray,
-    groups: int,
-    ends: tuple[FloatArray, FloatArray] | None = None,
-    out: FloatArray | None = None,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Extremes of quintic segments, normalized units; cp (6, R), like :func:`_cubic_peaks`."""
-    n_seg = cp.shape[1]
-    per_group = n_seg // groups
-    derivs = _quintic_derivatives(cp)
-    aj = derivs[:8].reshape(4, 2, n_seg)  # acceleration and jerk, by power
-    va = derivs[8:18].reshape(5, 2, n_seg)  # velocity and acceleration, by power
-    j0, j2, half = derivs[1], derivs[5], derivs[18]  # half = -j1 / 2
-    # Breakpoints 0 <= b1 <= b2 <= b3 <= 1, the sorted snap root (jerk extreme, acceleration
-    # inflection) and jerk roots (acceleration extremes, stable quadratic formula): on each
-    # piece the acceleration is monotone and of one convexity; every jerk and acceleration
-    # extreme is a breakpoint. Rows of s5: breakpoints, acceleration and jerk there.
-    s5 = np.empty((3, 5, n_seg))
-    bp = s5[0]
-    bp[0::4] = _ENDS_01  # tau = 0 and 1
-    np.divide(half, j2, out=bp[1])
-    disc = half * half
-    disc -= j2 * j0
-    big = np.copysign(np.sqrt(disc), half)
-    big += half
-    np.divide(big, j2, out=bp[2])
-    np.divide(j0, big, out=bp[3])
-    inner = bp[1:4]
-    np.fmin(inner, 1.0, out=inner)  # NaN (no such root) -> 1
-    np.fmax(inner, 0.0, out=inner)
-    if n_seg <= 64:
-        inner.sort(axis=0)
-    else:  # numpy sorts many 3-value columns slowly; a sorting network instead
-        low = np.fmin(bp[2], bp[3])
-        high = np.fmax(bp[2], bp[3])
-        mid = np.fmax(low, bp[1])
-        np.fmin(low, bp[1], out=bp[1])
-        np.fmin(mid, high, out=bp[2])
-        np.fmax(mid, high, out=bp[3])
-    short = 5 * n_seg < _TILE_BELOW
-    if short:  # rows (2, 5R) shared with the Newton iterations below
-        aj5 = _tiled(aj, 5).reshape(4, 2, -1)
-        _horner(aj5, _paired(bp.reshape(-1)), out=s5[1:].reshape(2, -1))
-    else:
-        _horner(_tiled(aj, 5), bp, out=s5[1:])
-    abs_aj = np.abs(s5[1:])
-    peaks = np.empty((3, n_seg))
-    np.maximum.reduce(abs_aj, axis=1, out=peaks[1:])  # |acceleration|, |jerk| maxima
+    d0, d1, d2, d3 = cp[0, j, b, i], cp[1, j, b, i], cp[2, j, b, i], cp[3, j, b, i]
+    d4, d5 = cp[4, j, b, i], cp[5, j, b, i]
+    a0, a1, a2, a3 = 2.0 * d2, 6.0 * d3, 12.0 * d4, 20.0 * d5  # acceleration by power
+    j0, j1, j2 = 6.0 * d3, 24.0 * d4, 60.0 * d5  # jerk
+    v1, v2, v3, v4 = 2.0 * d2, 3.0 * d3, 4.0 * d4, 5.0 * d5  # velocity (v0 = d1)
+    half = -12.0 * d4  # -j1 / 2
+    # work holds, at offsets _BP, _ACC, _JERK: the breakpoints, acceleration and jerk
+    # there; at _BP9, _VEL9, _ACC9: the merged breakpoints, velocity and acceleration there.
+    root = math.sqrt(half * half - j2 * j0)
+    big = half + (-root if half < 0.0 else root)
+    x1, x2, x3 = half / j2, big / j2, j0 / big
+    x1 = 1.0 if (x1 != x1 or x1 > 1.0) else (x1 if x1 > 0.0 else 0.0)  # clip01
+    x2 = 1.0 if (x2 != x2 or x2 > 1.0) else (x2 if x2 > 0.0 else 0.0)
+    x3 = 1.0 if (x3 != x3 or x3 > 1.0) else (x3 if x3 > 0.0 else 0.0)
+    low, high = min(x2, x3), max(x2, x3)  # sorted: b1 <= b2 <= b3
+    work[_BP] = 0.0
+    work[_BP + 1] = min(x1, low)
+    work[_BP + 2] = min(max(x1, low), high)
+    work[_BP + 3] = max(x1, high)
+    work[_BP + 4] = 1.0
+    a_peak = j_peak = 0.0
     # Values within the rounding of their evaluation count as zero: a rest-to-rest end gives
     # A(1) ~ 1e-16 instead of 0, whose spurious sign change would be a triple root.
-    if short:  # (5 + 9, R): acceleration, velocity at the (merged) breakpoints
-        noise = _QUINTIC_NOISE_TILED @ np.abs(cp)
-        noise_a, noise_v = noise[:5], noise[5:]
-    else:  # (R,) each, broadcast
-        noise_a, noise_v = _QUINTIC_NOISE @ np.abs(cp)
-    acc = s5[1]
-    acc[abs_aj[0] <= noise_a] = 0.0
-    # Acceleration roots, one per piece with a sign change: the velocity extremes. Where a
-    # piece has none, any point of it will do (it only splits a monotone piece).
-    if short:
-        # Every piece at once, as rows 0..3 of (5, R) (row 4 is an empty piece [1, 1]), so
-        # that the breakpoints' coefficient tiles serve the Newton iterations too.
-        flat_end = s5.take(_A_FLAT_ROWS, axis=1).reshape(3, -1)
-        other = s5[:2].take(_A_OTHER_ROWS, axis=1).reshape(2, -1)
-        change = flat_end[1] * other[1] < 0.0
-        roots = _newton(
-            aj5, flat_end[0], other[0], flat_end[1], other[1], flat_end[2],
-            bp.reshape(-1), np.fmax(flat_end[0], other[0]), change,
-        ).reshape(5, n_seg)[:4]
-    else:  # the pieces with a sign change alone
-        roots = bp[:-1].copy()
-        idx = (acc[:-1] * acc[1:] < 0.0).reshape(-1).nonzero()[0]  # pieces (4, R), flattened
-        if idx.size:
-            e_flat, o_flat, seg_of = _pieces_tables(n_seg, 4)
-            flat = s5.reshape(3, -1)
-            at_e = flat.take(e_flat.take(idx), axis=1)
-            at_o = flat[:2].take(o_flat.take(idx), axis=1)
-            roots.reshape(-1)[idx] = _newton(
-                aj.take(seg_of.take(idx), axis=2), at_e[0], at_o[0], at_e[1], at_o[1], at_e[2],
-                flat[0].take(idx), flat[0].take(idx + n_seg),
+    ad2, ad3, ad4, ad5 = abs(d2), abs(d3), abs(d4), abs(d5)
+    noise_a = _EVAL_NOISE * (2.0 * ad2 + 6.0 * ad3 + 12.0 * ad4 + 20.0 * ad5)
+    noise_v = _EVAL_NOISE * (abs(d1) + 2.0 * ad2 + 3.0 * ad3 + 4.0 * ad4 + 5.0 * ad5)
+    for k in range(5):
+        x = work[_BP + k]
+        av = ((a3 * x + a2) * x + a1) * x + a0
+        jv = (j2 * x + j1) * x + j0
+        a_peak = abs(av) if (abs(av) > a_peak or av != av) else a_peak
+        j_peak = abs(jv) if (abs(jv) > j_peak or jv != jv) else j_peak
+        work[_ACC + k] = 0.0 if abs(av) <= noise_a else av
+        work[_JERK + k] = jv
+    # Merged breakpoints b0 <= root0 <= b1 <= ... <= b4, the acceleration roots (velocity
+    # extremes) between the breakpoints; where a piece has none, its lower end (it only
+    # splits a monotone piece).
+    acc_c = (a0, a1, a2, a3, 0.0)
+    vel_c = (d1, v1, v2, v3, v4)
+    for p in range(4):
+        e, o = _A_FLAT[p], _A_OTHER[p]
+        lo_p = work[_BP + p]
+        work[_BP9 + 2 * p] = lo_p
+        work[_BP9 + 2 * p + 1] = lo_p
+        fe, fo = work[_ACC + e], work[_ACC + o]
+        if fe * fo < 0.0:
+            work[_BP9 + 2 * p + 1] = _newton(
+                acc_c, (j0, j1, j2, 0.0, 0.0), work[_BP + e], work[_BP + o], fe, fo,
+                work[_JERK + e], lo_p, work[_BP + p + 1],
             )
-    # Merged breakpoints, sorted by construction (b0 <= root0 <= b1 <= ... <= b4): on each
-    # piece the velocity is monotone (split at acceleration roots) and of one convexity
-    # (split at jerk roots), and every velocity extreme is a breakpoint. Rows of s9: the
-    # breakpoints, velocity and acceleration there.
-    s9 = np.empty((3, 9, n_seg))
-    bp9 = s9[0]
-    bp9[0::2] = bp
-    bp9[1::2] = roots
-    _horner(_tiled(va, 9), _paired(bp9), out=s9[1:])
-    vel = s9[1]
-    abs_v = np.abs(vel)
-    np.maximum.reduce(abs_v, out=peaks[0])
-    zeros = abs_v <= noise_v
-    vel[zeros] = 0.0
-    # Position extremes: the via points, the velocity roots and velocity zeros at breakpoints.
-    pmin, pmax = np.empty((2, groups)) if out is None else out
-    if ends is None:
-        p_end = np.add.reduce(cp)
-        _reduce_runs(np.minimum, np.fmin(cp[0], p_end), groups, pmin)
-        _reduce_runs(np.maximum, np.fmax(cp[0], p_end), groups, pmax)
-    else:
-        pmin[...] = ends[0]
-        pmax[...] = ends[1]
-    idx = (vel[:-1] * vel[1:] < 0.0).reshape(-1).nonzero()[0]  # pieces (8, R), flattened
-    zero = zeros[1:-1].reshape(-1).nonzero()[0]  # a root exactly at an interior point
-    if idx.size or zero.size:
-        e_flat, o_flat, seg_of = _pieces_tables(n_seg, 8)
-        seg = seg_of.take(idx)
-        flat = s9.reshape(3, -1)
-        at_e = flat.take(e_flat.take(idx), axis=1)
-        at_o = flat[:2].take(o_flat.take(idx), axis=1)
-        x = _newton(
-            va.take(seg, axis=2), at_e[0], at_o[0], at_e[1], at_o[1], at_e[2],
-            np.fmin(at_e[0], at_o[0]), np.fmax(at_e[0], at_o[0]),
-        )
-        if zero.size:
-            seg = np.concatenate((seg, seg_of.take(zero)))
-            x = np.concatenate((x, bp9.reshape(-1).take(zero + n_seg)))
-        pv = _horner(cp.take(seg, axis=1), x)
-        grp = seg // per_group
-        np.minimum.at(pmin, grp, pv)
-        np.maximum.at(pmax, grp, pv)
-    return pmin, pmax, peaks
+    work[_BP9 + 8] = 1.0
+    v_peak = 0.0
+    for k in range(9):
+        x = work[_BP9 + k]
+        vv = (((v4 * x + v3) * x + v2) * x + v1) * x + d1
+        work[_ACC9 + k] = ((a3 * x + a2) * x + a1) * x + a0
+        v_peak = abs(vv) if (abs(vv) > v_peak or vv != vv) else v_peak
+        work[_VEL9 + k] = 0.0 if abs(vv) <= noise_v else vv
+    # Position extremes: the velocity roots, velocity zeros at interior breakpoints (and the
+    # segment ends unless the caller knows them).
+    lo, hi = math.inf, -math.inf
+    if not use_ends:
+        p_end = ((((d0 + d1) + d2) + d3) + d4) + d5
+        lo, hi = min(d0, p_end), max(d0, p_end)
+    for p in range(8):  # pieces [bp9[p], bp9[p + 1]]; the flat end is the root of the pair
+        x = math.nan
+        fl, fr = work[_VEL9 + p], work[_VEL9 + p + 1]
+        if fl * fr < 0.0:
+            e = p + 1 - p % 2
+            o = p + p % 2
+            x = _newton(
+                vel_c, acc_c, work[_BP9 + e], work[_BP9 + o], work[_VEL9 + e],
+                work[_VEL9 + o], work[_ACC9 + e], work[_BP9 + p], work[_BP9 + p + 1],
+            )
+        elif p > 0 and fl == 0.0:  # a root exactly at an interior point
+            x = work[_BP9 + p]
+        if x == x:
+            pv = ((((d5 * x + d4) * x + d3) * x + d2) * x + d1) * x + d0
+            lo = pv if (pv < lo or pv != pv) else lo
+            hi = pv if (pv > hi or pv != pv) else hi
+    return lo, hi, v_peak, a_peak, j_peak
 
 
 @overload
@@ -496,7 +277,7 @@ def _peaks_from_coefficients(
     per_segment: bool = False,
     ends: tuple[FloatArray, FloatArray] | None = None,
 ) -> FloatArray | tuple[FloatArray, ...]:
-    """Exact extremes of every joint of every candidate (call with numpy warnings off).
+    """Exact extremes of every joint of every candidate, from given coefficients.
 
     Args:
         cp: normalized segment coefficients (p + 1, n, B, m) (see ``_Hermite.coefficients``).
@@ -510,23 +291,26 @@ def _peaks_from_coefficients(
         (5, n, B) array, or with ``per_segment`` a tuple of two (n, B) and three (n, B, m)
         arrays.
     """
+    from hstraj.spline.compiled import peaks_of_coefficients
+
     k, n, bsz, m = cp.shape
-    kernel = _quintic_peaks if k == 6 else _cubic_peaks
-    out = np.empty((5, n, bsz))
-    pmin, pmax, peaks = kernel(cp.reshape(k, -1), n * bsz, ends, out[:2].reshape(2, -1))
-    scale = np.empty((3, 1, bsz, m))  # back to physical units: 1 / dt, 1 / dt^2, 1 / dt^3
-    g = np.divide(1.0, dt, out=scale[0, 0])
-    np.multiply(g, g, out=scale[1, 0])
-    np.multiply(scale[1, 0], g, out=scale[2, 0])
-    peaks = peaks.reshape(3, n, bsz, m)
-    peaks *= scale
+    bounds: tuple[FloatArray, ...] = ()
+    if ends is not None:
+        bounds = tuple(np.array(e, dtype=float).reshape(n, -1) for e in ends)
+    out, seg = peaks_of_coefficients(cp, np.reshape(dt, (bsz, m)), bounds, per_segment)
+    whole = out.transpose(0, 2, 1)  # (5, n, B)
     if per_segment:
-        return out[0], out[1], peaks[0], peaks[1], peaks[2]
-    _reduce_runs(np.maximum, peaks.reshape(-1), 3 * n * bsz, out[2:])
-    return out
+        return (whole[0], whole[1], *seg.transpose(0, 3, 1, 2))
+    return whole
 
 
 def _finite_or_raise(arrays: FloatArray | tuple[FloatArray, ...], batched: bool) -> None:
+    """Raise `SplineError` (naming the batch rows) if any peak is NaN or infinite.
+
+    Args:
+        arrays: the (5, n, B) peaks, or per segment two (n, B) and three (n, B, m) arrays.
+        batched: name the rows of the batch in the message.
+    """
     if isinstance(arrays, np.ndarray):
         total = float(np.add.reduce(arrays, axis=None))
     else:

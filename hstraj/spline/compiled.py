@@ -1,0 +1,306 @@
+"""The compiled entry points: spline solve and exact peaks of a batch of candidates.
+
+One function per spline degree (`run_quintic`, `run_cubic`) loops over the candidates of a
+batch in compiled code: it solves the candidate's spline (`hstraj.spline.hermite`,
+`hstraj.spline.endknots`), or reads given coefficients, then runs the peak kernels
+(`hstraj.spline.kernels`) on every joint and segment and writes the peaks into arrays the
+caller allocated. Two entry points rather than one per use keep the first run's compilation
+short (each compiles once, for float64 C-contiguous arrays; the default quintic plan
+compiles `run_quintic` alone), and every caller — the optimizers' `PeakEvaluator`, the
+coefficients of a built trajectory, peaks of given coefficients — shares the same machine
+code, so their numbers agree bit for bit.
+
+Failures are reported per candidate (``status``, ``estimate``) and turned into the
+`SplineError` messages here, in one place: a factorisation that fails (LAPACK's info
+convention, counted in the stacked batch), a quintic system whose condition estimate is too
+large, peaks that overflow.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hstraj.errors import SplineError
+from hstraj.spline.endknots import _endknot_solve
+from hstraj.spline.hermite import (
+    _PIVOT_LIMIT,
+    _bad_rows_message,
+    _condition_message,
+    _cubic_solve,
+    _quintic_solve,
+    _solve_message,
+)
+from hstraj.spline.jit import njit
+from hstraj.spline.kernels import _WORK, _cubic_segment, _quintic_segment
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+# Bits of the flags the entry points return.
+SOLVE_FAILED, ILL_CONDITIONED, NOT_FINITE = 1, 2, 4
+
+
+@njit
+def run_quintic(
+    kind: int, q: FloatArray, ends: FloatArray, zero_ends: bool, dt: FloatArray,
+    cp: FloatArray, keep: bool, lo: FloatArray, hi: FloatArray, use_ends: bool,
+    want_peaks: bool, out: FloatArray, seg: FloatArray, per_segment: bool, status: IntArray,
+    estimate: FloatArray,
+) -> int:
+    """Solve (``kind`` 1; 0: cp is given) and peaks of a batch of quintic candidates.
+
+    Args:
+        kind: 1 to solve the spline of every candidate into cp, 0 to read cp.
+        q: via points, joint-major (n, m + 1) [rad].
+        ends: v0, a0, v1, a1 per joint (4, n).
+        zero_ends: all ends zero.
+        dt: intervals (B, m) [s] (kind 0: the pieces of cp).
+        cp: coefficients (6, n, B or 1, m).
+        keep: one column of cp per candidate; else column 0, reused (the caller wants the
+            peaks alone).
+        lo: the via points' position minimum (n, 1 or B) [rad], if ``use_ends``.
+        hi: their maximum.
+        use_ends: start the position extremes from lo and hi (else from the segment ends).
+        want_peaks: run the peak kernels (else coefficients only).
+        out: peaks (5, B, n): position min, max, |v|, |a|, |j| maxima.
+        seg: per-piece maxima (3, B, m, n), with ``per_segment``.
+        per_segment: fill seg.
+        status: per candidate: 0, a solve's info (> 0) or -1 (peaks not finite).
+        estimate: per candidate, the condition estimate of its system.
+
+    Returns:
+        The bits SOLVE_FAILED, ILL_CONDITIONED, NOT_FINITE of what happened in the batch.
+    """
+    bsz, m = dt.shape
+    n = cp.shape[1]
+    nu = max(2 * (m - 1), 1)
+    band = np.empty((4, nu))
+    rhs = np.empty((nu, n))
+    work = np.empty(_WORK)
+    flags = 0
+    for b in range(bsz):
+        cb = b if keep else 0
+        status[b] = 0
+        estimate[b] = 1.0
+        h = dt[b]
+        if kind == 1:
+            info, cond = _quintic_solve(q, ends, zero_ends, h, band, rhs, cp, cb)
+            estimate[b] = cond
+            if info != 0:
+                status[b] = info
+                flags |= SOLVE_FAILED
+                continue
+            if not cond <= _PIVOT_LIMIT:
+                flags |= ILL_CONDITIONED
+                continue
+        if not want_peaks:
+            continue
+        col = b if lo.shape[1] > 1 else 0
+        for jj in range(n):
+            # Running position min, max and |v|, |a|, |j| maxima (NaN-propagating).
+            plo, phi = (lo[jj, col], hi[jj, col]) if use_ends else (math.inf, -math.inf)
+            vmax = amax = jmax = 0.0
+            for i in range(m):
+                slo, shi, v, a, jk = _quintic_segment(cp, jj, cb, i, use_ends, work)
+                g = 1.0 / h[i]  # back to physical units: 1 / dt, 1 / dt^2, 1 / dt^3
+                g2 = g * g
+                v *= g
+                a *= g2
+                jk *= g2 * g
+                if per_segment:
+                    seg[0, b, i, jj] = v
+                    seg[1, b, i, jj] = a
+                    seg[2, b, i, jj] = jk
+                vmax = v if (v > vmax or v != v) else vmax
+                amax = a if (a > amax or a != a) else amax
+                jmax = jk if (jk > jmax or jk != jk) else jmax
+                plo = slo if (slo < plo or slo != slo) else plo
+                phi = shi if (shi > phi or shi != shi) else phi
+            out[0, b, jj] = plo
+            out[1, b, jj] = phi
+            out[2, b, jj] = vmax
+            out[3, b, jj] = amax
+            out[4, b, jj] = jmax
+            total = plo + phi + vmax + amax + jmax
+            if not total - total == 0.0:  # NaN or inf
+                status[b] = -1
+                flags |= NOT_FINITE
+    return flags
+
+
+@njit
+def run_cubic(
+    kind: int, q: FloatArray, ends: FloatArray, zero_ends: bool, dt: FloatArray,
+    cp: FloatArray, keep: bool, lo: FloatArray, hi: FloatArray, use_ends: bool,
+    want_peaks: bool, out: FloatArray, seg: FloatArray, per_segment: bool, status: IntArray,
+    estimate: FloatArray,
+) -> int:
+    """`run_quintic` for cubics: kind 1 the paper's cubic, 2 the end-knot cubic, 0 given.
+
+    The end-knot cubic has m + 2 pieces: cp (4, n, B or 1, m + 2), seg (3, B, m + 2, n).
+    """
+    bsz, m = dt.shape
+    n = cp.shape[1]
+    kk = cp.shape[3]
+    diag = np.empty((2, max(m - 1, 1)))
+    rhs = np.empty((max(m - 1, 1), n))
+    scratch = np.empty((5, (n + 1) * (kk + 1)))
+    h = np.empty(kk)
+    flags = 0
+    for b in range(bsz):
+        cb = b if keep else 0
+        status[b] = 0
+        estimate[b] = 1.0
+        info = 0
+        if kind == 2:
+            info = _endknot_solve(q, ends, dt[b], h, scratch, cp, cb)
+        else:
+            h[:] = dt[b]
+            if kind == 1:
+                info = _cubic_solve(q, ends, zero_ends, h, diag, rhs, cp, cb)
+        if info != 0:
+            status[b] = info
+            flags |= SOLVE_FAILED
+            continue
+        if not want_peaks:
+            continue
+        col = b if lo.shape[1] > 1 else 0
+        for jj in range(n):  # as in run_quintic
+            plo, phi = (lo[jj, col], hi[jj, col]) if use_ends else (math.inf, -math.inf)
+            vmax = amax = jmax = 0.0
+            for i in range(kk):
+                slo, shi, v, a, jk = _cubic_segment(cp, jj, cb, i, use_ends)
+                g = 1.0 / h[i]
+                g2 = g * g
+                v *= g
+                a *= g2
+                jk *= g2 * g
+                if per_segment:
+                    seg[0, b, i, jj] = v
+                    seg[1, b, i, jj] = a
+                    seg[2, b, i, jj] = jk
+                vmax = v if (v > vmax or v != v) else vmax
+                amax = a if (a > amax or a != a) else amax
+                jmax = jk if (jk > jmax or jk != jk) else jmax
+                plo = slo if (slo < plo or slo != slo) else plo
+                phi = shi if (shi > phi or shi != shi) else phi
+            out[0, b, jj] = plo
+            out[1, b, jj] = phi
+            out[2, b, jj] = vmax
+            out[3, b, jj] = amax
+            out[4, b, jj] = jmax
+            total = plo + phi + vmax + amax + jmax
+            if not total - total == 0.0:
+                status[b] = -1
+                flags |= NOT_FINITE
+    return flags
+
+
+def raise_for(
+    flags: int, degree: int, m: int, status: IntArray, estimate: FloatArray, batched: bool
+) -> None:
+    """Raise the `SplineError` of the first failure the flags of `_run` report."""
+    if flags & SOLVE_FAILED:
+        first = int(np.flatnonzero(status > 0)[0])
+        rows = max(2 * (m - 1), 1) if degree == 5 else max(m - 1, 1)
+        raise SplineError(_solve_message(degree, first * rows + int(status[first])))
+    if flags & ILL_CONDITIONED:
+        raise SplineError(_condition_message(estimate, batched))
+    if flags & NOT_FINITE:
+        raise SplineError(
+            "the spline's peaks overflow or are not finite: the intervals are too short "
+            "for these via points" + _bad_rows_message(status == -1, batched)
+        )
+
+
+def run(
+    solver: Any, dt: FloatArray, cp: FloatArray, *, keep: bool, ends: tuple[FloatArray, ...],
+    out: FloatArray, seg: FloatArray, per_segment: bool, want_peaks: bool = True,
+    batched: bool = True, kind: int | None = None,
+) -> None:
+    """Run the compiled entry point of ``solver`` (a `_Hermite` or `EndKnotCubic`).
+
+    Args:
+        solver: holds q (n, m + 1), ends (4, n), zero_ends, degree and its solve ``kind``.
+        dt: intervals (B, m) [s] (or, with ``kind=0``, the pieces of the given
+            coefficients).
+        cp: coefficients (p + 1, n, B or 1, K), float64 C-contiguous and writable: written
+            (or read, ``kind=0``).
+        keep: one column of cp per candidate, else one column reused.
+        ends: () to take the position extremes from the segments, or (lo, hi) (n, 1 or B).
+        out: peaks (5, B, n).
+        seg: per-piece maxima (3, B, K, n) (or (3, 1, 1, 1) when unused).
+        per_segment: fill seg.
+        want_peaks: run the peak kernels (else coefficients only).
+        batched: name batch rows in error messages.
+        kind: the solve, if not the solver's (0: coefficients given).
+
+    Raises:
+        SplineError: as `raise_for`.
+    """
+    bsz = dt.shape[0]
+    status = np.empty(bsz, dtype=np.int64)
+    estimate = np.empty(bsz)
+    lo, hi = ends if ends else (_NO_ENDS, _NO_ENDS)
+    entry = run_quintic if solver.degree == 5 else run_cubic
+    flags = entry(
+        solver.kind if kind is None else kind, solver.q, solver.ends, solver.zero_ends,
+        _plain(dt), cp, keep, lo, hi, bool(ends), want_peaks, out, seg, per_segment, status,
+        estimate,
+    )
+    if flags:
+        raise_for(flags, solver.degree, dt.shape[1], status, estimate, batched)
+
+
+def _plain(arr: FloatArray) -> FloatArray:
+    """The array as the kernels take it: float64, C-contiguous and writable.
+
+    A read-only array is another numba type, which would compile the kernels again.
+    """
+    arr = np.ascontiguousarray(arr, dtype=float)
+    return arr if arr.flags.writeable else arr.copy()
+
+
+_NO_ENDS = np.zeros((1, 1))
+_NO_Q = np.zeros((1, 1))  # no via points: coefficients given
+_NO_PEAKS = np.empty((5, 1, 1))
+_NO_SEGMENTS = np.empty((3, 1, 1, 1))
+
+
+def solve_coefficients(solver: Any, dt: FloatArray, batched: bool) -> FloatArray:
+    """Coefficients (p + 1, n, B, K) of the spline of ``solver`` for intervals dt (B, m)."""
+    arr = _plain(dt).reshape(-1, solver.m)
+    kk = solver.m + 2 if solver.kind == 2 else solver.m
+    cp = np.empty((solver.degree + 1, solver.n, arr.shape[0], kk))
+    run(solver, arr, cp, keep=True, ends=(), out=_NO_PEAKS, seg=_NO_SEGMENTS,
+        per_segment=False, want_peaks=False, batched=batched)
+    return cp
+
+
+def peaks_of_coefficients(
+    cp: FloatArray, h: FloatArray, ends: tuple[FloatArray, ...], per_segment: bool
+) -> tuple[FloatArray, FloatArray]:
+    """Peaks (5, B, n) and per-piece maxima (3, B, K, n) of coefficients cp (p + 1, n, B, K).
+
+    Args:
+        cp: the coefficients.
+        h: their pieces (B, K) [s].
+        ends: () or the via points' position (lo, hi), each (n, 1 or B) [rad].
+        per_segment: fill the per-piece maxima (else a (3, 1, 1, 1) placeholder).
+
+    Non-finite peaks are left to the caller (`hstraj.spline.kernels._finite_or_raise`).
+    """
+    k, n, bsz, kk = cp.shape
+    out = np.empty((5, bsz, n))
+    seg = np.empty((3, bsz, kk, n)) if per_segment else _NO_SEGMENTS
+    status = np.empty(bsz, dtype=np.int64)
+    estimate = np.empty(bsz)
+    lo, hi = ends if ends else (_NO_ENDS, _NO_ENDS)
+    entry = run_quintic if k == 6 else run_cubic
+    entry(0, _NO_Q, _NO_Q, True, _plain(h), _plain(cp), True, lo, hi, bool(ends), True, out, seg,
+          per_segment, status, estimate)
+    return out, seg

@@ -1,0 +1,77 @@
+"""numba, set up for hstraj's compiled kernels: a writable cache folder and one decorator.
+
+The spline solves and peak kernels are compiled by numba on first use and cached on disk, so
+that only the first run on a machine pays the compilation (about a second) and later
+processes load the machine code in milliseconds. numba caches next to the source by
+default, which fails where the package is installed read-only (a system site-packages, a
+container image); hstraj therefore points ``NUMBA_CACHE_DIR`` at a per-user folder,
+``$XDG_CACHE_HOME/hstraj/numba`` or ``~/.cache/hstraj/numba``, before numba is imported,
+unless the user has set ``NUMBA_CACHE_DIR`` (their setting wins). If that folder cannot be
+written either, a folder in the system's temporary directory is used.
+
+Importing this module imports numba (a few hundred milliseconds); only the spline modules
+import it, so ``import hstraj`` and the command line's start-up stay light.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar, cast
+
+__all__ = ["cache_dir", "njit"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError:
+        return False
+    return True
+
+
+def cache_dir() -> str:
+    """The folder numba caches hstraj's kernels in: the user's ``NUMBA_CACHE_DIR`` if set.
+
+    Otherwise ``$XDG_CACHE_HOME/hstraj/numba`` (``~/.cache/hstraj/numba`` without
+    ``XDG_CACHE_HOME``), or, if that cannot be written, ``hstraj-numba-<user>`` in the
+    temporary directory.
+    """
+    user = os.environ.get("NUMBA_CACHE_DIR")
+    if user:
+        return user
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    folder = Path(base) / "hstraj" / "numba"
+    if not _writable(folder):
+        tag = os.environ.get("USER") or str(getattr(os, "getuid", lambda: "user")())
+        folder = Path(tempfile.gettempdir()) / f"hstraj-numba-{tag}"
+    return str(folder)
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    os.environ["NUMBA_CACHE_DIR"] = cache_dir()
+if "numba" in sys.modules:  # imported before hstraj: its configuration is read already
+    _config = sys.modules["numba"].config
+    if not _config.CACHE_DIR:
+        _config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
+
+import numba  # noqa: E402  (after the cache folder is set)
+
+
+def njit(func: F) -> F:
+    """``numba.njit`` as hstraj compiles every kernel: cached on disk, numpy's float rules.
+
+    ``error_model="numpy"``: a division by zero gives inf or NaN as in numpy (the kernels
+    rely on it: roots that do not exist go to NaN and are clipped away) instead of raising.
+    No fast-math, so NaN and inf keep IEEE semantics and results match the reference
+    arithmetic. The kernels take float64 C-contiguous arrays only, so each compiles once.
+    """
+    compiled: Any = numba.njit(cache=True, error_model="numpy", nogil=True)(func)
+    return cast(F, compiled)
