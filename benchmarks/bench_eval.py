@@ -5,8 +5,12 @@ For each case and spline degree this measures, per candidate, in one run:
 - ``baseline``: ``scipy.interpolate.make_interp_spline`` (our knots, derivative boundary
   conditions) and peaks of |velocity|, |acceleration|, |jerk| by sampling 6000 points;
 - ``single``: ``PeakEvaluator.peaks(dt)``, one candidate per call (exact peaks, position
-  range included);
-- ``batched``: ``PeakEvaluator.peaks_batch(dt)`` on 64 candidates, divided by 64.
+  range included): the compiled kernel (numba, ``hstraj.spline.compiled``) behind one
+  Python call;
+- ``batched``: ``PeakEvaluator.peaks_batch(dt)`` on 64 candidates, divided by 64 (one
+  compiled call for the batch).
+
+The kernels are compiled (or loaded from numba's cache) before any timing.
 
 Cases: QH165 (the case's ``[reference] joint_via_points`` in rad, candidates = the reference
 intervals of the degree times random factors in [0.8, 1.25]) and smooth random 6-joint paths
@@ -19,7 +23,8 @@ Run from the project root:
     .venv/bin/python benchmarks/bench_eval.py            # about 1-2 min
     .venv/bin/python benchmarks/bench_eval.py --quick    # a few seconds, smoke test
 
-Writes ``benchmarks/results/eval.json`` (or ``--out``) and prints a table.
+Writes ``benchmarks/results/eval.json`` and ``eval.md`` (or into ``--out``) and prints a
+table.
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 import scipy
 from scipy.interpolate import make_interp_spline
@@ -164,7 +170,39 @@ def machine_info() -> dict[str, Any]:
         "python": sys.version.split()[0],
         "numpy": np.__version__,
         "scipy": scipy.__version__,
+        "numba": numba.__version__,
     }
+
+
+def markdown(record: dict[str, Any], rows: list[tuple[int, str, dict[str, Any]]]) -> str:
+    """The results as a markdown table (what ``eval.md`` holds)."""
+    m = record["machine"]
+    lines = [
+        "# Evaluating one candidate timing: exact peaks against dense sampling",
+        "",
+        record["what"],
+        "",
+        f"Machine: {m['processor']}, {m['cpu_count']} CPUs (shared; load average at start "
+        f"{m['load_average_at_start']}), Python {m['python']}, numpy {m['numpy']}, scipy "
+        f"{m['scipy']}, numba {m['numba']}.",
+        "",
+        "| degree | case | via points | baseline [us] | one candidate [us] | x baseline | "
+        "batch of 64, per candidate [us] | x baseline | sampling shortfall |",
+        "|---:|:---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for degree, name, r in rows:
+        lines.append(
+            f"| {degree} | {name} | {r['n_via']} | {r['baseline_us']:.0f} | "
+            f"{r['single_us']:.1f} | {r['single_speedup']:.0f} | {r['batched_us']:.2f} | "
+            f"{r['batched_speedup']:.0f} | {r['sampling_shortfall_max']:.1e} |"
+        )
+    for degree in (5, 3):
+        g = record["results"].get(f"degree_{degree}", {}).get("cost_growth_exponent_20_to_200")
+        if g:
+            lines.append("")
+            lines.append(f"Degree {degree}: cost ~ m^k from 20 to 200 via points, k = "
+                         + ", ".join(f"{k} {v:.2f}" for k, v in g.items()) + ".")
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -226,6 +264,10 @@ def main(argv: list[str] | None = None) -> int:
     tmp.write_text(json.dumps(record, indent=2) + "\n")
     tmp.replace(target)
     print(f"wrote {target}")
+    if not args.quick:
+        md = args.out / "eval.md"
+        md.write_text(markdown(record, rows))
+        print(f"wrote {md}")
     return 0
 
 

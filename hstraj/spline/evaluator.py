@@ -71,8 +71,12 @@ class PeakEvaluator:
             np.ascontiguousarray(np.min(self.q_via, axis=0)[:, None]),
             np.ascontiguousarray(np.max(self.q_via, axis=0)[:, None]),
         )
-        # One candidate's coefficients, reused by every call (not kept).
+        # One candidate's coefficients, reused by every call (not kept), and the status
+        # arrays of a single candidate's call (`peaks_into`).
         self._scratch = np.empty((self.degree + 1, n, 1, self._pieces))
+        self._status = np.empty(1, dtype=np.int64)
+        self._estimate = np.empty(1)
+        self._entry = compiled.run_quintic if self.degree == 5 else compiled.run_cubic
 
     @property
     def n_intervals(self) -> int:
@@ -130,6 +134,25 @@ class PeakEvaluator:
         )
         return out, seg
 
+    def peaks_into(self, arr: FloatArray, out: FloatArray) -> None:
+        """Peaks of one candidate into out (5, 1, n): the optimizers' cheapest call.
+
+        Args:
+            arr: intervals (1, m) [s], float64 C-contiguous, checked (`_check_dt`).
+            out: position min, max, |v|, |a|, |j| maxima per joint (written).
+
+        Raises:
+            SplineError: as `peaks`.
+        """
+        h = self._hermite
+        flags = self._entry(
+            h.kind, h.q, h.ends, h.zero_ends, arr, self._scratch, False, self._ends[0],
+            self._ends[1], True, True, out, compiled._NO_SEGMENTS, False, self._status,
+            self._estimate,
+        )
+        if flags:
+            compiled.raise_for(flags, self.degree, h.m, self._status, self._estimate, False)
+
     def peaks(self, dt: ArrayLike) -> Peaks:
         """Exact peaks of the spline with intervals ``dt``.
 
@@ -142,8 +165,9 @@ class PeakEvaluator:
         Raises:
             SplineError: bad dt, or intervals so disparate that the system is ill-conditioned.
         """
-        arr = _check_dt(dt, self._hermite.m, batched=False)
-        out, _ = self._run(arr, False, False)
+        arr = compiled._plain(_check_dt(dt, self._hermite.m, batched=False))
+        out = np.empty((5, 1, self._hermite.n))
+        self.peaks_into(arr, out)
         return Peaks._trusted(out[:, 0, :], self.rest_to_rest)
 
     def peaks_batch(

@@ -18,6 +18,7 @@ Two ways to handle the limits:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -29,6 +30,7 @@ from hstraj.spline.endknots import piece_intervals
 from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.spline.peaks import PeakBatch
 from hstraj.timing.constraints import RATIO_TOL, Constraint, SegmentBatch, VelocityLimit, root
+from hstraj.timing.kinematic_objective import KinematicObjective
 from hstraj.timing.limits import Boundary, Limits
 
 FloatArray = NDArray[np.float64]
@@ -135,6 +137,11 @@ class TimingProblem:
         # Rest is judged by what the spline form honours (the paper's cubic: the end
         # velocities; it refuses non-zero end accelerations).
         self.evaluator = PeakEvaluator(self.q_via, degree, boundary, extra_knots=extra_knots)
+        # One candidate under built-in kinematic limits: the same numbers, without the
+        # general constraint layer's overhead (None: always the general path).
+        self._single = KinematicObjective.from_constraints(
+            self.evaluator, self.constraint_list, SCALE_MARGIN
+        )
         self.rest_to_rest = self.evaluator.rest_to_rest
         if not self.rest_to_rest and limit_mode == "scaled":
             raise PlanningError(
@@ -321,8 +328,15 @@ class TimingProblem:
                 timing shapes in ``"scaled"`` mode.
             scaled: override the limit mode (False: take the intervals as they are).
         """
-        x = np.atleast_2d(np.asarray(x, dtype=float))
+        x = np.asarray(x, dtype=float)
         scaled = self.limit_mode == "scaled" if scaled is None else scaled
+        one = self._single.evaluate(x, scaled) if self._single and x.ndim == 1 else None
+        if one is not None:
+            self.evaluations += 1
+            return self._observed(Evaluation(
+                one[0][None, :], np.array([one[1]]), np.array([one[2]]), np.array([one[3]])
+            ))
+        x = np.atleast_2d(x)
         r, tops, excess = self._assess(x, per_segment=False, raw=not scaled)
         self.evaluations += x.shape[0]
         if not scaled:
@@ -363,6 +377,20 @@ class TimingProblem:
         (at least `penalty_floor`) that grows with the violation.
         """
         arr = np.asarray(x, dtype=float)
+        one = self._single.evaluate(arr, self.limit_mode == "scaled") if (
+            self._single and arr.ndim == 1) else None
+        if one is not None:  # as below, on floats
+            self.evaluations += 1
+            dt, total, ratio, excess = one
+            feasible = ratio <= 1.0 + RATIO_TOL and excess <= 0.0
+            if self.observer is not None:
+                self.observer(dt[None, :], np.array([total]), np.array([feasible]))
+            if feasible:
+                value = total
+            else:
+                value = float(self.upper.sum() * self.n_vars * (
+                    2.0 + max(ratio - 1.0, 0.0) + excess))
+            return value if math.isfinite(value) else math.inf
         ev = self.evaluate(arr)
         # (sum(upper) n) (2 + violation) >= penalty_floor, rounding included.
         penalty = self.upper.sum() * self.n_vars * (

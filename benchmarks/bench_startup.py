@@ -1,0 +1,136 @@
+"""The first plan in a fresh process: what numba's compilation costs, cold and warm.
+
+Each measurement is a new interpreter that runs ``hstraj.plan(hstraj.bundled_case_path(),
+spline=...)`` once and reports the wall and CPU time of ``import hstraj`` and of the plan
+(and the optimizer's own ``wall_time``):
+
+- ``cold``: numba's cache folder (``NUMBA_CACHE_DIR``) is new and empty, so the kernels the
+  plan needs are compiled (the first plan ever on a machine, or after an upgrade);
+- ``warm``: the same folder again, so the kernels load from the cache (every later process);
+- ``--baseline-root DIR``: the same plan from another checkout (e.g. a ``git worktree`` of
+  the commit before the compiled kernel), for "today's" first plan.
+
+The machine is shared: runs are interleaved (cold, warm, baseline, cold, ...) and CPU times,
+less sensitive to other processes than wall times, are reported beside them; the figures are
+medians over ``--repeats``.
+
+    .venv/bin/python benchmarks/bench_startup.py --baseline-root ../wt-base   # ~1-2 min
+
+Writes ``startup.json`` and ``startup.md`` into ``--out`` (default benchmarks/results).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PROBE = """
+import json, sys, time
+w0, c0 = time.perf_counter(), time.process_time()
+import hstraj
+w1, c1 = time.perf_counter(), time.process_time()
+result = hstraj.plan(hstraj.bundled_case_path(), spline=sys.argv[1])
+w2, c2 = time.perf_counter(), time.process_time()
+print(json.dumps({"import_wall": w1 - w0, "import_cpu": c1 - c0, "plan_wall": w2 - w1,
+                  "plan_cpu": c2 - c1, "optimizer_wall": result.wall_time,
+                  "total_time": result.total_time, "numba": "numba" in sys.modules}))
+"""
+
+
+def probe(root: Path, spline: str, cache: Path | None) -> dict[str, Any]:
+    """One fresh interpreter planning the bundled case with the code under ``root``."""
+    env = dict(os.environ, PYTHONPATH=str(root))
+    env.pop("NUMBA_CACHE_DIR", None)
+    if cache is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache)
+    proc = subprocess.run([sys.executable, "-c", PROBE, spline], env=env, capture_output=True,
+                          text=True, check=False, cwd=root)
+    if proc.returncode:
+        raise SystemExit(f"probe failed under {root}:\n{proc.stderr}")
+    out: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return out
+
+
+def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    keys = ("import_wall", "import_cpu", "plan_wall", "plan_cpu", "optimizer_wall")
+    return {key: statistics.median(r[key] for r in runs) for key in keys} | {
+        "runs": runs, "total_time": runs[0]["total_time"]}
+
+
+def markdown(record: dict[str, Any]) -> str:
+    lines = [
+        "# The first plan in a fresh process",
+        "",
+        f"`hstraj.plan(hstraj.bundled_case_path(), spline=...)` in a new interpreter; medians of "
+        f"{record['repeats']} interleaved runs on a shared machine ({record['machine']}). "
+        "cold: empty numba cache (kernels compiled); warm: cache hit; baseline: "
+        f"{record.get('baseline', 'not measured')}.",
+        "",
+        "| spline | run | import hstraj: wall / CPU [s] | first plan: wall / CPU [s] | "
+        "optimizer [s] | T [s] |",
+        "|:---|:---|---:|---:|---:|---:|",
+    ]
+    for spline, modes in record["results"].items():
+        for mode, s in modes.items():
+            lines.append(
+                f"| {spline} | {mode} | {s['import_wall']:.2f} / {s['import_cpu']:.2f} | "
+                f"{s['plan_wall']:.2f} / {s['plan_cpu']:.2f} | {s['optimizer_wall']:.3f} | "
+                f"{s['total_time']:.5f} |"
+            )
+    lines += ["", "Compilation (cold minus warm, first plan): " + ", ".join(
+        f"{spline} {m['cold']['plan_cpu'] - m['warm']['plan_cpu']:.2f} s CPU "
+        f"({m['cold']['plan_wall'] - m['warm']['plan_wall']:.2f} s wall)"
+        for spline, m in record["results"].items()) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--splines", nargs="+", default=["quintic", "cubic"])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--baseline-root", type=Path, default=None,
+                        help="another checkout to time the same first plan with")
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    args = parser.parse_args(argv)
+    record: dict[str, Any] = {
+        "what": "first plan of the bundled case in a fresh interpreter",
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+        f"load average at start {[round(x, 2) for x in os.getloadavg()]}",
+        "repeats": args.repeats,
+        "results": {},
+    }
+    if args.baseline_root is not None:
+        record["baseline"] = str(args.baseline_root.resolve())
+    with tempfile.TemporaryDirectory() as tmp:
+        for spline in args.splines:
+            runs: dict[str, list[dict[str, Any]]] = {"cold": [], "warm": []}
+            if args.baseline_root is not None:
+                runs["baseline"] = []
+            for rep in range(args.repeats):
+                cache = Path(tmp) / f"{spline}-{rep}"
+                runs["cold"].append(probe(ROOT, spline, cache))
+                runs["warm"].append(probe(ROOT, spline, cache))
+                if args.baseline_root is not None:
+                    runs["baseline"].append(probe(args.baseline_root, spline, None))
+                print(spline, rep, {k: round(v[-1]["plan_wall"], 2) for k, v in runs.items()},
+                      flush=True)
+            record["results"][spline] = {mode: summary(r) for mode, r in runs.items()}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "startup.json").write_text(json.dumps(record, indent=2) + "\n")
+    (args.out / "startup.md").write_text(markdown(record))
+    print(markdown(record))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,146 @@
+"""One candidate under kinematic limits alone: `TimingProblem.evaluate` without its overhead.
+
+The harmony searches evaluate one candidate per call. With the compiled spline kernel that
+costs microseconds, and the general constraint layer around it (a `SegmentBatch`, one
+`Constraint` call per limit, a dozen numpy calls on arrays of six numbers) cost ten times
+more. When every constraint is a built-in `VelocityLimit`, `AccelerationLimit`, `JerkLimit`
+or a `PositionRange` with finite bounds, `KinematicObjective` computes the same numbers
+from the whole-trajectory peaks in a few Python float operations: the same IEEE operations
+in the same order as `TimingProblem.evaluate` and `TimingProblem.objective`, so results are
+equal bit for bit (``tests/test_kinematic_objective.py`` checks it against the general
+path). Anything else (a batch, a custom or torque constraint, a candidate the spline
+refuses) goes the general way.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hstraj.errors import SplineError
+from hstraj.spline import compiled
+from hstraj.spline.evaluator import PeakEvaluator
+from hstraj.spline.hermite import _check_dt
+from hstraj.timing.constraints import (
+    AccelerationLimit,
+    Constraint,
+    JerkLimit,
+    PositionRange,
+    VelocityLimit,
+)
+
+FloatArray = NDArray[np.float64]
+
+_DERIVATIVES = (VelocityLimit, AccelerationLimit, JerkLimit)
+_cbrt = getattr(math, "cbrt", None)  # Python >= 3.11; numpy's cbrt is the same libm call
+
+
+def _root(x: float, k: int) -> float:
+    """`hstraj.timing.constraints.root` on a float (the same correctly rounded roots)."""
+    if k == 1:
+        return x
+    if k == 2:
+        return math.sqrt(x)
+    if k == 3:
+        return _cbrt(x) if _cbrt is not None else float(np.cbrt(x))
+    return float(np.asarray(x) ** (1.0 / k))
+
+
+class KinematicObjective:
+    """The evaluation of one candidate when every constraint is a built-in kinematic one.
+
+    Build with `from_constraints`, which returns None when the constraints are not all
+    built-in velocity, acceleration, jerk limits and finite position ranges.
+    """
+
+    def __init__(
+        self,
+        evaluator: PeakEvaluator,
+        rows: list[int],
+        degrees: list[int],
+        limits: FloatArray,
+        ranges: list[tuple[FloatArray, FloatArray, float]],
+        scale_margin: float,
+    ) -> None:
+        self.evaluator = evaluator
+        self.scale_margin = scale_margin  # `hstraj.timing.problem.SCALE_MARGIN`
+        # (row of the evaluator's peaks: 2 velocity, 3 acceleration, 4 jerk; degree; limit)
+        self._degrees = degrees
+        self._limits = [(row, k, lim.tolist()) for row, k, lim in zip(
+            rows, degrees, limits, strict=True)]
+        self._ranges = [(lo.tolist(), hi.tolist(), tol) for lo, hi, tol in ranges]
+        self._out = np.empty((5, 1, evaluator.n_joints))
+
+    @classmethod
+    def from_constraints(
+        cls, evaluator: PeakEvaluator, constraints: Sequence[Constraint], scale_margin: float
+    ) -> KinematicObjective | None:
+        """The fast path for these constraints, or None if one of them needs the general one."""
+        rows, degrees, limits = [], [], []
+        ranges: list[tuple[FloatArray, FloatArray, float]] = []
+        for c in constraints:
+            if type(c) in _DERIVATIVES:  # exactly the built-ins: a subclass may differ
+                rows.append(1 + c.homogeneous_degree)  # type: ignore[operator]
+                degrees.append(int(c.homogeneous_degree))  # type: ignore[arg-type]
+                limits.append(c.limit)  # type: ignore[attr-defined]
+            elif type(c) is PositionRange and c.lower is not None and c.upper is not None:
+                if not (np.all(np.isfinite(c.lower)) and np.all(np.isfinite(c.upper))):
+                    return None
+                ranges.append((c.lower, c.upper, float(c.tolerance)))
+            else:
+                return None
+        if not degrees:
+            return None
+        return cls(evaluator, rows, degrees, np.array(limits), ranges, scale_margin)
+
+    def evaluate(
+        self, x: FloatArray, scaled: bool
+    ) -> tuple[FloatArray, float, float, float] | None:
+        """What `TimingProblem.evaluate` gives for one candidate, or None to go the general way.
+
+        Args:
+            x: the optimisation variables (m,) (intervals, or a shape when ``scaled``).
+            scaled: stretch the candidate by its time-scaling factor.
+
+        Returns:
+            (dt (m,) [s], total time [s], ratio [-], excess [rad]), as the general path's
+            Evaluation of a batch of one; None for a candidate the spline refuses (the
+            general path gives it infinite peaks).
+        """
+        ev = self.evaluator
+        try:
+            arr = compiled._plain(_check_dt(x, ev.n_intervals, batched=False))
+            ev.peaks_into(arr, self._out)
+        except SplineError:
+            return None
+        peaks = self._out[:, 0].tolist()  # 5 rows of n floats
+        # Peak over limit, then the largest over the joints (numpy's division and maximum).
+        tops = [max([p / lim for p, lim in zip(peaks[row], limit, strict=True)])
+                for row, _, limit in self._limits]
+        excess = 0.0
+        for lower, upper, tol in self._ranges:
+            low = min([a - b for a, b in zip(peaks[0], lower, strict=True)])
+            high = min([b - a for a, b in zip(peaks[1], upper, strict=True)])
+            gap = -min(low, high) - tol
+            excess = gap if gap > excess else excess
+        ratio = 0.0
+        if not scaled:
+            for top in tops:
+                ratio = top if top > ratio else ratio
+            return x, float(np.add.reduce(x)), ratio, excess
+        r = 0.0
+        for top, k in zip(tops, self._degrees, strict=True):
+            scale = _root(top, k)
+            r = scale if scale > r else r
+        s = (r if r > 0 else 1.0) * (1.0 + self.scale_margin)
+        dt = x * s
+        for top, k in zip(tops, self._degrees, strict=True):
+            value = top / (s if k == 1 else (s * s if k == 2 else math.pow(s, float(k))))
+            ratio = value if value > ratio else ratio
+        if not math.isfinite(s):
+            ratio = math.inf
+        return dt, float(np.add.reduce(dt)), ratio, excess
+
