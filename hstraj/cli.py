@@ -300,8 +300,10 @@ def _check_before_planning(case: Any, args: argparse.Namespace) -> Any:
 
     robot = load_robot(case.robot.urdf, joint_names=case.robot.joint_names,
                        base_frame=case.robot.base_frame, tip_frame=case.robot.tip_frame)
-    if not args.no_html:
-        robot.visual_model  # noqa: B018 - builds (loads meshes) now: a bad mesh fails first
+    if not args.no_html:  # the drawn geometry built and its files checked: before planning
+        from hstraj.viz.animation import check_drawn_geometry
+
+        check_drawn_geometry(robot)
     t_min = shortest_duration(case_joint_via_points(case, robot), case_limits(case, robot),
                               case.boundary)
     if t_min * args.rate > MAX_SAMPLES:

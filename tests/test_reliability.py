@@ -266,6 +266,121 @@ def test_a_robot_of_many_links_within_the_bound_loads(tmp_path: Path) -> None:
     assert robot.n_joints == 300
 
 
+# -- 6. mesh files of a URDF (loaded by Pinocchio and meshcat for the animation) ------------
+
+def _stl(path: Path, triangles: int) -> Path:
+    """A binary STL of ``triangles`` small triangles (84 + 50 n bytes)."""
+    rec = np.zeros(triangles, dtype=[("n", "<f4", 3), ("v", "<f4", 9), ("a", "<u2")])
+    rec["v"] = (np.arange(triangles * 9, dtype=np.float32).reshape(-1, 9) % 7) * 0.01
+    path.write_bytes(b"\0" * 80 + np.uint32(triangles).tobytes() + rec.tobytes())
+    return path
+
+
+def _mesh_robot(tmp: Path, visual: list[str], collision: list[str] = ()) -> Path:  # type: ignore[assignment]
+    """A one-joint URDF in ``tmp`` whose base link draws the given mesh files."""
+    vis = "".join(f'<visual><geometry><mesh filename="{m}"/></geometry></visual>' for m in visual)
+    col = "".join(f'<collision><geometry><mesh filename="{m}"/></geometry></collision>'
+                  for m in collision)
+    inertial = ('<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" '
+                'iyz="0" izz="0.01"/></inertial>')
+    path = tmp / "robot.urdf"
+    path.write_text(
+        f'<robot name="m"><link name="base">{vis}{col}</link><link name="l0">{inertial}</link>'
+        '<joint name="a" type="revolute"><parent link="base"/><child link="l0"/>'
+        '<origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>'
+        '<limit lower="-2" upper="2" velocity="2" effort="10"/></joint></robot>',
+        encoding="utf-8")
+    return path
+
+
+def _textured(tmp: Path, texture_bytes: int) -> list[str]:
+    """A Collada mesh of example-robot-data that names a texture, the texture sparse."""
+    from hstraj.kinematics.example_robots import example_robot_urdf
+
+    urdf, _ = example_robot_urdf("anymal_c")
+    src = next(Path(urdf).parents[1].rglob("battery.dae"))
+    (tmp / "battery.dae").write_bytes(src.read_bytes())
+    _sparse(tmp, "battery.jpg", texture_bytes)
+    return ["battery.dae"]
+
+
+MESH_ROWS = [
+    # (label, make the mesh files -> (visual, collision) names, words, plans with --no-html)
+    ("mesh is a FIFO", lambda t: ([_fifo(t, "m.stl").name], []), ("FIFO", "m.stl"), False),
+    ("mesh is a folder", lambda t: ([(t / "m.stl").mkdir() or "m.stl"], []),
+     ("folder", "m.stl"), False),
+    ("mesh over the bound", lambda t: ([_sparse(t, "m.stl", 3 * 2**30).name], []),
+     ("m.stl", "too large", "3072 MB", "--no-html"), True),
+    ("meshes over the bound together",
+     lambda t: ([_sparse(t, f"m{k}.stl", 50 * 2**20).name for k in range(3)], []),
+     ("together", "150 MB", "m0.stl", "--no-html"), True),
+    ("collision mesh over the bound, no visuals",
+     lambda t: ([], [_sparse(t, "c.stl", 100 * 2**20).name]),
+     ("collision mesh", "c.stl", "too large", "--no-html"), True),
+    ("Collada texture over the bound", lambda t: (_textured(t, 100 * 2**20), []),
+     ("texture", "battery.jpg", "too large"), True),
+]
+
+
+@pytest.mark.parametrize(("label", "make", "words", "no_html_plans"), MESH_ROWS,
+                         ids=[r[0] for r in MESH_ROWS])
+def test_mesh_files_are_regular_and_bounded_cli(
+    label: str, make: object, words: tuple[str, ...], no_html_plans: bool, tmp_path: Path
+) -> None:
+    """Refused before planning, in one line naming the file; --no-html plans regardless."""
+    visual, collision = make(tmp_path)  # type: ignore[operator]
+    urdf = _mesh_robot(tmp_path, visual, collision)
+    case = tmp_path / "case.toml"
+    case.write_text(joint_case(urdf, [[0.0], [1.0], [0.5]], joint_names=["a"]),
+                    encoding="utf-8")
+    out = tmp_path / "out"
+    # a subprocess with a timeout: unbounded, these hang or take gigabytes (a 100 MB STL:
+    # 2.4 GB resident, 2 minutes, a 134 MB page)
+    proc = subprocess.run([*PY, "plan", str(case), "--out", str(out), "--no-plots",
+                           "--max-evals", "60"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    line = _one_line(proc.stderr)
+    for w in words:
+        assert w in line, line
+    assert proc.stdout == ""  # refused before planning: no plan summary
+    assert not out.exists() or _files(out) == []
+    if no_html_plans:  # the meshes are the animation's: a plan without it is unaffected
+        proc = subprocess.run([*PY, "plan", str(case), "--out", str(out), "--no-plots",
+                               "--no-html", *FAST], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert _files(out) == ["result.json", "trajectory.csv", "trajectory.json"]
+
+
+def test_a_device_in_a_search_folder_is_not_a_mesh(tmp_path: Path) -> None:
+    """/dev/zero reached through a search folder: refused at load, not read forever."""
+    urdf = _mesh_robot(tmp_path, ["zero"])
+    with pytest.raises(RobotError, match="character device, not a regular file"):
+        hstraj.load_robot(urdf, search_dirs=["/dev"])
+
+
+@pytest.mark.parametrize("over", [False, True])
+def test_a_mesh_at_the_bound_animates_and_one_byte_over_is_refused(
+    over: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The edge of the per-file bound, through the API (the bound lowered to a small mesh)."""
+    import hstraj.kinematics.urdf as urdf_module
+    from hstraj.viz.animation import export_html
+
+    mesh = _stl(tmp_path / "m.stl", 200)
+    size = mesh.stat().st_size
+    monkeypatch.setattr(urdf_module, "MAX_MESH_BYTES", size - 1 if over else size)
+    robot = hstraj.load_robot(_mesh_robot(tmp_path, ["m.stl"]))
+    traj = hstraj.plan_joints([[0.0], [1.0]], hstraj.Limits([1.0], [2.0], [5.0]),
+                              max_evals=30, joint_names=["a"]).trajectory
+    if over:
+        with pytest.raises(RobotError, match=r"m\.stl' is too large"):
+            export_html(robot, traj, tmp_path / "a.html")
+        assert not (tmp_path / "a.html").exists()
+    else:
+        page = export_html(robot, traj, tmp_path / "a.html").read_text()
+        assert "hstraj" in page and len(page) > size
+
+
 # -- 7. long trajectories ------------------------------------------------------------------
 
 

@@ -25,7 +25,12 @@ from hstraj.checks import float_array
 from hstraj.errors import FrameNotFound, JointNotFound, RobotError
 from hstraj.kinematics.example_robots import example_robot_urdf
 from hstraj.kinematics.mimic import Mimic, Mimics, mimic_table
-from hstraj.kinematics.urdf import ERD_PREFIX, _checked_urdf
+from hstraj.kinematics.urdf import (
+    ERD_PREFIX,
+    _checked_urdf,
+    check_geometry_files,
+    geometry_files,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -111,6 +116,7 @@ class Robot:
         package_dirs: Sequence[Path],
         has_collision: bool,
         mimics: dict[str, Mimic] | None = None,
+        geometry_files: dict[str, tuple[Path, ...]] | None = None,
     ) -> None:
         self.model = model
         self.data = model.createData()
@@ -123,6 +129,7 @@ class Robot:
         self.package_dirs = tuple(package_dirs)
         self._urdf_text = urdf_text
         self._has_collision = has_collision
+        self._geometry_files = dict(geometry_files or {})
         self._base_id = model.getFrameId(base_frame)
         self._tip_id = model.getFrameId(tip_frame)
         self._base_fixed = model.frames[self._base_id].parentJoint == 0
@@ -172,6 +179,9 @@ class Robot:
         return self._geometry(pin.GeometryType.COLLISION) if self._has_collision else None
 
     def _geometry(self, kind: Any) -> Any:
+        # Sizes are bounded here, not at load: a plan without the animation never loads them.
+        name = kind.name.lower()
+        check_geometry_files(self._geometry_files.get(name, ()), str(self.urdf_path), name)
         dirs = [str(d) for d in self.package_dirs]
         with _captured_stderr() as log:
             try:
@@ -430,6 +440,7 @@ def load_robot(
         urdf_path = Path(text_source).expanduser()
     urdf_path = urdf_path.resolve()
     raw, root, _, roots = _checked_urdf(urdf_path, [*extra_dirs, *search_dirs])
+    meshes = geometry_files(root, roots)
     has_collision = root.find("link/collision") is not None
     try:
         text = raw.decode("utf-8")
@@ -459,4 +470,5 @@ def load_robot(
         package_dirs=roots,
         has_collision=has_collision,
         mimics=mimics,
+        geometry_files=meshes,
     )

@@ -2,7 +2,8 @@
 
 `validate_urdf` parses a URDF with defusedxml (no DTD, no entities: a billion-laughs file or
 an external entity is refused at once) and checks that every mesh and texture it names
-resolves inside the robot's own folder or its package folders (`resolve_resource`).
+resolves inside the robot's own folder or its package folders (`resolve_resource`) to a
+regular file; `check_geometry_files` bounds the meshes' sizes before they are loaded.
 ``example-robot-data:NAME`` sources are resolved to their URDF file and package folder
 without loading the robot. No Pinocchio here.
 """
@@ -19,9 +20,19 @@ import defusedxml.ElementTree as DefusedET
 from defusedxml import DefusedXmlException
 
 from hstraj.errors import RobotError
-from hstraj.io.files import MAX_URDF_BYTES, FileProblem, read_bounded
+from hstraj.io.files import (
+    MAX_MESH_BYTES,
+    MAX_MESHES_BYTES,
+    MAX_URDF_BYTES,
+    FileProblem,
+    check_regular,
+    read_bounded,
+)
 
-__all__ = ["ERD_PREFIX", "MAX_LINKS", "check_model_size", "resolve_resource", "validate_urdf"]
+__all__ = [
+    "ERD_PREFIX", "MAX_LINKS", "check_geometry_files", "check_model_size", "geometry_files",
+    "resolve_resource", "validate_urdf",
+]
 
 #: Most links (and joints) of a URDF hstraj loads: Pinocchio's recursive parser overflows
 #: the C stack on chains of a few thousand (5000 crash it; 3000 do not, on an 8 MB stack).
@@ -85,8 +96,12 @@ def resolve_resource(filename: str, roots: Sequence[str | os.PathLike[str]]) -> 
                     f"({', '.join(map(str, allowed))}); refused. Keep meshes inside the robot's "
                     "folder, or pass their folder in search_dirs"
                 )
-            if not resolved.is_file():
-                raise RobotError(f"mesh '{filename}' resolves to '{resolved}', which is not a file")
+            try:  # a FIFO would block the mesh loader, a device feed it forever
+                check_regular(resolved, 2**62)
+            except FileProblem as exc:
+                raise RobotError(
+                    f"mesh '{filename}' resolves to '{resolved}', which {exc.reason}"
+                ) from None
             return resolved
     outside = [c for c in candidates if not _inside(Path(os.path.normpath(c)), allowed)]
     if outside:
@@ -124,6 +139,57 @@ def _check_resources(root: Any, roots: Sequence[Path]) -> tuple[Path, ...]:
         if element.tag in ("mesh", "texture") and "filename" in element.attrib:
             files.append(resolve_resource(element.attrib["filename"], roots))
     return tuple(files)
+
+
+def geometry_files(root: Any, roots: Sequence[Path]) -> dict[str, tuple[Path, ...]]:
+    """The mesh and texture files of each geometry kind of a URDF, resolved.
+
+    Returns:
+        ``{"visual": ..., "collision": ...}``: the files named inside ``<visual>`` elements
+        (and the textures of top-level materials, which visuals use) and inside
+        ``<collision>`` elements, each in document order, without repeats.
+    """
+    out: dict[str, tuple[Path, ...]] = {}
+    for kind in ("visual", "collision"):
+        elements = list(root.iter(kind)) + (root.findall("material") if kind == "visual" else [])
+        files: dict[Path, None] = {}
+        for element in elements:
+            for item in element.iter():
+                if item.tag in ("mesh", "texture") and "filename" in item.attrib:
+                    files[resolve_resource(item.attrib["filename"], roots)] = None
+        out[kind] = tuple(files)
+    return out
+
+
+def check_geometry_files(files: Sequence[Path], where: str, kind: str = "visual") -> None:
+    """Refuse mesh files Pinocchio and meshcat must not load: see `MAX_MESH_BYTES`.
+
+    Each must be a regular file of at most `MAX_MESH_BYTES`, and together at most
+    `MAX_MESHES_BYTES`; checked from the files' status, before any loader opens them.
+
+    Raises:
+        RobotError: one line naming the file (or the largest ones), its size and the fixes.
+    """
+    fix = ("simplify (decimate) the mesh, or plan without the animation (--no-html, or no "
+           "export_html call)")
+    sizes = {}
+    for file in files:
+        try:
+            sizes[file] = check_regular(file, MAX_MESH_BYTES)
+        except FileProblem as exc:
+            hint = f"; {fix}" if exc.kind == "large" else ""
+            raise RobotError(
+                f"{where}: {kind} mesh '{file}' {exc.reason}{hint}"
+            ) from None
+    total = sum(sizes.values())
+    if total > MAX_MESHES_BYTES:
+        largest = sorted(sizes, key=sizes.__getitem__, reverse=True)[:3]
+        raise RobotError(
+            f"{where}: the {kind} meshes take {total / 2**20:.3g} MB together, over the "
+            f"{MAX_MESHES_BYTES / 2**20:.3g} MB hstraj loads for the animation (largest: "
+            + ", ".join(f"'{f.name}' {sizes[f] / 2**20:.3g} MB" for f in largest)
+            + f"); {fix}"
+        )
 
 
 def validate_urdf(

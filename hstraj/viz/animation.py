@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.errors import JointNotFound, OutputError, RobotError
 from hstraj.io.atomic import atomic_write_text
+from hstraj.io.files import MAX_MESH_BYTES, FileProblem, check_regular
 
 if TYPE_CHECKING:
     from hstraj.kinematics.robot import Robot
@@ -46,7 +47,7 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["build_html", "export_html", "export_result_html"]
+__all__ = ["build_html", "check_drawn_geometry", "export_html", "export_result_html"]
 
 ROBOT_NODE = "robot"
 JOINT_NODE = "hstraj/joints"  # spheres at the joints of a robot without any geometry
@@ -137,6 +138,19 @@ def _visualizer(robot: Robot, viewer: Any, visual_model: Any) -> Any:
     return viz
 
 
+def check_drawn_geometry(robot: Robot) -> None:
+    """Build the geometry the animation draws and check its files, as the export will.
+
+    Mesh files must be regular and within `hstraj.io.files.MAX_MESH_BYTES` (together
+    `MAX_MESHES_BYTES`), inside the robot's folders, and so must the textures a Collada mesh
+    names. The command line calls it before planning, so a bad mesh costs no optimisation.
+
+    Raises:
+        RobotError: one line naming the file and how to fix it.
+    """
+    _check_meshes(robot, _drawn_geometry(robot)[0])
+
+
 def _check_meshes(robot: Robot, geometry: Any) -> None:
     """Refuse mesh or texture files outside the robot's folders before meshcat reads them.
 
@@ -182,6 +196,13 @@ def _check_collada(path: Path, inside: Any, name: str) -> None:
                     f"visual '{name}': mesh '{path}' names texture '{element.text.strip()}' "
                     "outside the robot's folders; refused"
                 )
+            if image.exists():  # meshcat embeds it: a regular file within the mesh bound
+                try:
+                    check_regular(image, MAX_MESH_BYTES)
+                except FileProblem as exc:
+                    raise RobotError(
+                        f"visual '{name}': texture '{image}' of mesh '{path}' {exc.reason}"
+                    ) from None
 
 
 def _columns(robot: Robot, trajectory: Trajectory) -> NDArray[np.int_]:
