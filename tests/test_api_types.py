@@ -279,19 +279,27 @@ def test_max_evals_caps_every_evaluation(kind: str, method: str,
 
     The count is checked against an independent one: the candidates that reached the
     constraints (`TimingProblem.segments`, which every counted entry point calls once per
-    candidate). A refused budget names its minimum, and that minimum plans.
+    candidate, or the one-candidate kinematic path when it answers). A refused budget
+    names its minimum, and that minimum plans.
     """
     from hstraj.errors import ArgumentError, BudgetError, PlanningError
+    from hstraj.timing.kinematic_objective import KinematicObjective
     from hstraj.timing.problem import TimingProblem
 
     seen = [0]
-    real = TimingProblem.segments
+    real, real_one = TimingProblem.segments, KinematicObjective.evaluate
 
     def counted(self: TimingProblem, dt: Any) -> Any:
         seen[0] += np.atleast_2d(dt).shape[0]
         return real(self, dt)
 
+    def counted_one(self: KinematicObjective, x: Any, scaled: bool) -> Any:
+        out = real_one(self, x, scaled)
+        seen[0] += out is not None  # None: the general path (segments) takes it
+        return out
+
     monkeypatch.setattr(TimingProblem, "segments", counted)
+    monkeypatch.setattr(KinematicObjective, "evaluate", counted_one)
     kw = dict(BUDGET_KINDS[kind])
     limits = kw.pop("limits", BUDGET_LIM)
     if kind == "x0" and method in ("nhs", "ihs", "hs"):
