@@ -1,6 +1,6 @@
 """Property tests of the planner: every trajectory it returns meets its limits (issue 7).
 
-For random joint via points (2 to 30, and runs with 200 and 500), random limits, both spline
+For random joint via points (2 to 30, and runs with 200, 500 and 1000), random limits, both spline
 degrees and every method, the plan returned by `hstraj.planner.plan_joints`:
 
 - passes through its via points (1e-9 rad);
@@ -671,9 +671,8 @@ def test_two_hundred_via_points(rng: np.random.Generator) -> None:
 @pytest.mark.parametrize("n_via", [500])
 def test_long_paths_meet_their_limits(n_via: int, spline: str, rng: np.random.Generator) -> None:
     """The default method (its sparse path) on 500 via points (issue 15), with a nasty
-    stretch: a repeated via point and one joint resting for a while. (1000 via points are
-    planned in tests/test_long_paths.py with the planner's exact verdict; the independent
-    checks here cost minutes at that size.)"""
+    stretch: a repeated via point and one joint resting for a while. (check_plan costs
+    minutes at 1000 via points: the test below checks that size more cheaply.)"""
     q = np.cumsum(rng.uniform(-0.4, 0.4, (n_via, 6)), axis=0)
     q[n_via // 4] = q[n_via // 4 - 1]
     q[n_via // 2 : n_via // 2 + 30, 2] = q[n_via // 2, 2]
@@ -681,6 +680,67 @@ def test_long_paths_meet_their_limits(n_via: int, spline: str, rng: np.random.Ge
     result = plan_joints(q, problem.limits, spline=spline, max_evals=40)
     check_plan(result, problem, SPLINES[spline], 40)
     assert result.feasible
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spline", sorted(SPLINES))
+def test_a_thousand_via_points_keep_the_one_plan_properties(
+    spline: str, rng: np.random.Generator
+) -> None:
+    """1000 via points (issue 15), the properties that one plan can show, checked cheaply:
+    sound intervals (positive, finite, above Eq. 14, summing to T), through the via points,
+    equal to scipy's rebuild, within every limit by the exact peaks of that rebuild (the
+    independent candidates of benchmarks/reference_long_paths.py: segment ends and the
+    roots of the next derivative), the planner's ratios equal to those, and a time-scaling
+    invariant spline (the planner's final stretch relies on it). check_plan's
+    extended-precision rebuild and Brent refinement, minutes at this size, are left to the
+    500-point test above."""
+    import importlib
+    import sys
+
+    from hstraj.spline.piecewise import interpolate
+
+    n_via = 1000
+    q = np.cumsum(rng.uniform(-0.4, 0.4, (n_via, 6)), axis=0)
+    q[n_via // 4] = q[n_via // 4 - 1]
+    q[n_via // 2 : n_via // 2 + 30, 2] = q[n_via // 2, 2]
+    lim = _limits(6, -1e3, 1e3)
+    degree = SPLINES[spline]
+    result = plan_joints(q, lim, spline=spline, max_evals=40)
+    assert result.feasible
+    dt, vt = np.asarray(result.intervals), np.asarray(result.via_times)
+    assert dt.shape == (n_via - 1,) and np.all(np.isfinite(dt)) and np.all(dt > 0)
+    assert np.all(dt >= eq14(q, lim.velocity) * (1.0 - 1e-12))
+    np.testing.assert_allclose(vt, np.concatenate(([0.0], np.cumsum(dt))), rtol=1e-12, atol=0)
+    assert result.total_time == pytest.approx(dt.sum(), rel=1e-12)
+    assert np.abs(result.trajectory(vt, 0) - q).max() <= VIA_TOL
+    # the trajectory is scipy's spline, on 8 points inside every interval
+    t = (vt[:-1, None] + dt[:, None] * np.linspace(0.05, 0.95, 8)).ravel()
+    ref = reference_spline(vt, q, degree)
+    limit = {1: lim.velocity, 2: lim.acceleration, 3: lim.jerk}
+    for order in range(4):
+        scale = 1.0 + np.abs(q).max() if order == 0 else limit[order]
+        err = np.abs(result.trajectory(t, order) - ref(t, nu=order)) / scale
+        assert err.max() <= 1e-9, (order, err.max())
+    # exact peaks of scipy's spline, by the independent candidates
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        candidates = importlib.import_module("reference_long_paths").candidate_values
+    finally:
+        sys.path.pop(0)
+    for order, (key, values) in enumerate(
+        zip(("velocity", "acceleration", "jerk"), candidates(q, dt, degree), strict=True), 1
+    ):
+        ratio = np.abs(values).max(axis=(0, 1, 2)) / limit[order]
+        assert np.all(ratio <= 1.0 + RATIO_TOL), (key, ratio.max())
+        np.testing.assert_allclose(result.peak_ratio[key], ratio, rtol=1e-7, atol=1e-12)
+    # time scaling: the intervals stretched by c give q(t / c), its r-th derivative / c^r
+    c = 1.7
+    stretched = interpolate(q, c * dt, degree)
+    for order in range(4):
+        np.testing.assert_allclose(
+            stretched(c * t, order), result.trajectory(t, order) / c**order,
+            rtol=1e-9, atol=1e-9 * (1.0 if order == 0 else limit[order].max()))
 
 
 def test_the_reference_is_not_the_code_under_test() -> None:
