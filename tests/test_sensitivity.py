@@ -116,3 +116,56 @@ def test_extrema_hold_every_local_maximum() -> None:
     peaks = sens.jacobian([1.0], [0, 0, 0], [0, 0, 0], [1, 2, 3]).peak
     for r in range(3):
         assert value[row == r].max() == pytest.approx(peaks[r], rel=1e-12)
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+@pytest.mark.parametrize("n_via", [2, 3, 31])
+def test_ratio_gradient_matches_dense_finite_differences(
+    rng: np.random.Generator, degree: int, n_via: int
+) -> None:
+    """The adjoint gradient of sum w_i (peak_i / L_i)^(1/r_i), against central differences
+    of the evaluator's peaks (a separate code path), with the rows' local maxima moving."""
+    q = _walk(rng, n_via)
+    m = n_via - 1
+    dt = rng.uniform(0.4, 1.6, m)
+    seg, jnt, order = _all_rows(m, 3)
+    sens = PeakSensitivity(q, degree)
+    # The global maximum of each row (the evaluator's peak): extrema's largest per row.
+    row, tau, value = sens.extrema(dt, seg, jnt, order)
+    best = np.full(seg.size, -1.0)
+    at = np.zeros(seg.size)
+    for r, t, v in zip(row, tau, value, strict=True):
+        if v > best[r]:
+            best[r], at[r] = v, t
+    scale = rng.uniform(0.5, 2.0, seg.size)
+    w = rng.uniform(0.0, 1.0, seg.size)
+    rho, grad = sens.ratio_gradient(dt, seg, jnt, order, at, scale, w)
+    ev = PeakEvaluator(q, degree)
+    np.testing.assert_allclose(
+        rho, (_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
+        rtol=1e-10)
+    h = 1e-6 * dt
+
+    def lagrangian(dts: np.ndarray) -> np.ndarray:
+        return ((_peaks(ev, dts, seg, jnt, order) / scale) ** (1.0 / order)) @ w
+
+    fd = (lagrangian(dt + np.diag(h)) - lagrangian(dt - np.diag(h))) / (2 * h)
+    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_row_peaks_follow_their_local_maximum(rng: np.random.Generator, degree: int) -> None:
+    """Row values near a moved point equal extrema's local maxima there (same rows)."""
+    q = _walk(rng, 12)
+    dt = rng.uniform(0.4, 1.6, 11)
+    seg, jnt, order = _all_rows(11, 3)
+    sens = PeakSensitivity(q, degree)
+    row, tau, _ = sens.extrema(dt, seg, jnt, order)
+    moved = dt * (1 + 1e-4 * rng.standard_normal(11))
+    peak, tau2 = sens.row_peaks(moved, seg[row], jnt[row], order[row], tau)
+    row2, tau_ref, val_ref = sens.extrema(moved, seg, jnt, order)
+    for i in range(row.size):
+        cand = np.flatnonzero(row2 == row[i])
+        k = cand[np.argmin(np.abs(tau_ref[cand] - tau2[i]))]
+        assert abs(tau_ref[k] - tau2[i]) < 1e-6
+        assert peak[i] == pytest.approx(val_ref[k], rel=1e-9, abs=1e-12)

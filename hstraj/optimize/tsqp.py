@@ -37,6 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import OptimizeResult, linprog, minimize
 
 from hstraj.errors import PlanningError
+from hstraj.optimize import curvature
 from hstraj.optimize.base import Status, StopRun, Tracker
 from hstraj.spline.sensitivity import PeakSensitivity
 from hstraj.timing.constraints import (
@@ -80,14 +81,24 @@ class TSQPOptions:
 #: Up to this many intervals the subproblem is SLSQP's dense one (cheapest per iteration
 #: there); above, the sparse trust-region linear program (`benchmarks/scale.py` measures both).
 DENSE_MAX_INTERVALS = 10
+#: Whether the sparse path adds the equality-QP (Newton) step to the LP step each iteration.
+CURVATURE_STEP = True
 #: Largest step of the linear program, relative to each interval (its trust region).
 _MAX_STEP = 0.25
+#: The linear program's radius starts (and is capped) here: its rows are those within
+#: reach (rho > 1 - 1.5 radius), and the Newton step does the long moves.
+_LP_MAX_STEP = 0.25
+#: Sweeps of `saturate` for the sparse path's start (each one evaluation; the start's
+#: distance to the optimum decides the number of costly early iterations).
+_SWEEPS = 32
 #: Stop once the accepted steps of this many iterations gained less than _STALL_RTOL of T.
 _STALL_ITERATIONS = 3
 _STALL_RTOL = 1e-9
 #: Jacobian entries below this, relative to their row (as elasticities), are left out of
 #: the linear program (they decay geometrically away from the row's segment).
-_DROP_RTOL = 1e-9
+_DROP_RTOL = 1e-6
+#: Rows within reach of a step of radius delta: rho > 1 - _REACH delta.
+_REACH = 1.0
 
 
 class _Tracker(Tracker):
@@ -107,6 +118,7 @@ class _Tracker(Tracker):
         self.problem = problem
         self.callback = callback
         self.njev = 0
+        self.n_curvature = 0  # accepted curvature steps
         self.limits = _derivative_limits(problem)  # (3, n), inf where nothing limits it
 
     def segment_ratios(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -127,17 +139,27 @@ class _Tracker(Tracker):
 
     def row_jacobian(
         self, sens: PeakSensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
-        order: IntArray, tau: FloatArray | None = None,
+        order: IntArray, tau: FloatArray | None = None, refine: bool = False,
     ) -> tuple[FloatArray, scipy.sparse.csr_matrix]:
         """Rho and d rho / d dt (R, m) of the rows (segment, joint, order 1..3), counted."""
         self.spend(1)  # one spline solve and one peak search (of the rows only)
         self.njev += 1
         lim = self.limits[order - 1, joint]
-        res = sens.jacobian(dt, seg, joint, order, tau=tau, scale=lim)
+        res = sens.jacobian(dt, seg, joint, order, tau=tau, scale=lim, refine=refine)
         rho = (res.peak / lim) ** (1.0 / order)
         with np.errstate(divide="ignore", invalid="ignore"):
             factor = np.where(res.peak > 0, rho / (order * res.peak), 0.0)
         return rho, scipy.sparse.diags(factor) @ res.jacobian
+
+
+    def row_ratios(
+        self, sens: PeakSensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
+        order: IntArray, tau: FloatArray,
+    ) -> FloatArray:
+        """Rho (R,) of the rows at the local maxima near tau, counted as one evaluation."""
+        self.spend(1)
+        peak, _ = sens.row_peaks(dt, seg, joint, order, tau)
+        return np.asarray((peak / self.limits[order - 1, joint]) ** (1.0 / order))
 
 
 def _derivative_limits(problem: TimingProblem) -> FloatArray:
@@ -152,13 +174,17 @@ def _derivative_limits(problem: TimingProblem) -> FloatArray:
 def _sparse_eligible(problem: TimingProblem) -> bool:
     """Whether the analytic Jacobians cover every constraint of the problem.
 
-    They do for the built-in kinematic limits and the position range, on the rest-to-rest
-    cubic or quintic; a torque or user constraint takes the dense path.
+    They do for the built-in kinematic limits and the position range, on the cubic or
+    quintic at rest in what the spline form honours (`TimingProblem.rest_to_rest`, as the
+    evaluator decides it: the paper's cubic is at rest with zero end velocities whatever
+    accelerations the boundary states) and without the extra end knots (another spline);
+    a torque or user constraint takes the dense path.
     """
     builtin = (VelocityLimit, AccelerationLimit, JerkLimit, PositionRange)
-    return problem.degree in (3, 5) and (
-        problem.boundary is None or problem.boundary.is_rest
-    ) and all(type(c) in builtin for c in problem.constraint_list)
+    return (
+        problem.degree in (3, 5) and problem.rest_to_rest and not problem.extra_knots
+        and all(type(c) in builtin for c in problem.constraint_list)
+    )
 
 
 def saturate(
@@ -260,13 +286,13 @@ def _sparse_lp(
     scale = r.max()
     x, r = x * scale * (1 + SCALE_MARGIN), r[0] / (scale * (1 + SCALE_MARGIN))
     f = float(x.sum())
-    delta = _MAX_STEP  # trust-region radius, relative to each interval
+    delta = _LP_MAX_STEP  # trust-region radius, relative to each interval
     gains: list[float] = []
     for it in range(1, max_iter + 1):
         # Rows that a step within the trust region can bring to their limit: each ratio is
         # homogeneous of degree -1, so shrinking intervals by delta raises it by 1/(1-delta);
         # the margin covers the coupling of neighbouring intervals.
-        threshold = max(0.6, 1.0 - 1.5 * delta)
+        threshold = max(0.6, 1.0 - _REACH * delta)
         near_seg = np.flatnonzero(r > threshold)
         # Every (joint, derivative) of those segments that something limits ...
         seg, joint, order = (a.ravel() for a in np.meshgrid(
@@ -278,7 +304,8 @@ def _sparse_lp(
         lim = tracker.limits[order[row] - 1, joint[row]]
         near = (value / lim) ** (1.0 / order[row]) > threshold
         row, tau = row[near], tau[near]
-        rho_rows, jac = tracker.row_jacobian(sens, x, seg[row], joint[row], order[row], tau)
+        seg_r, joint_r, order_r = seg[row], joint[row], order[row]
+        rho_rows, jac = tracker.row_jacobian(sens, x, seg_r, joint_r, order_r, tau)
         jac = _drop_small(jac, x, rho_rows)
         lo = np.maximum(-delta * x, lower - x)
         hi = np.minimum(delta * x, upper - x)
@@ -292,12 +319,24 @@ def _sparse_lp(
         predicted = -float(d.sum())
         if predicted <= ftol * f:
             return Status.CONVERGED, "SLP: predicted gain below ftol", it
-        y = x + d
-        r_y, excess = tracker.segment_ratios(y[None, :])
-        s = float(r_y.max()) * (1 + SCALE_MARGIN)
-        fy = float(y.sum()) * s if excess[0] <= 0.0 and np.isfinite(s) else np.inf
+        steps = [d]
+        # The rows with a positive dual are the LP's active set (independent: a vertex).
+        lam = -np.asarray(lp.ineqlin.marginals, dtype=float)
+        act = np.flatnonzero(lam > 1e-12 * max(1.0, float(lam.max(initial=0.0))))
+        if act.size and CURVATURE_STEP:
+            steps += _newton_candidates(tracker, sens, x, lam, act,
+                                        (seg_r, joint_r, order_r, tau), rho_rows, jac, d,
+                                        lo, hi)
+        ys = x + np.array(steps)
+        r_y, excess = tracker.segment_ratios(ys)
+        s_y = r_y.max(axis=1) * (1 + SCALE_MARGIN)
+        f_y = np.where((excess <= 0.0) & np.isfinite(s_y), ys.sum(axis=1) * s_y, np.inf)
+        k = int(np.argmin(f_y))
+        y, d, s, fy = ys[k], steps[k], float(s_y[k]), float(f_y[k])
+        predicted = max(predicted, -float(d.sum()))
+        tracker.n_curvature += int(k >= 1)
         gain = f - fy
-        if gain >= 0.1 * predicted:
+        if gain >= 0.1 * predicted or (k >= 1 and gain > 0):
             gains.append(gain)
             if len(gains) >= _STALL_ITERATIONS and sum(gains[-_STALL_ITERATIONS:]) <= (
                 _STALL_RTOL * fy
@@ -306,13 +345,50 @@ def _sparse_lp(
                 return Status.CONVERGED, "SLP: converged (gain below 1e-9 of T)", it
             # Widen the radius when the model was good and the step reached it.
             if gain >= 0.75 * predicted and np.max(np.abs(d) / x) >= 0.9 * delta:
-                delta = min(2.0 * delta, _MAX_STEP)
-            x, r, f = y * s, r_y[0] / s, fy
+                delta = min(2.0 * delta, _LP_MAX_STEP)
+            x, r, f = y * s, r_y[k] / s, fy
         else:
+            gains.append(0.0)
+            if predicted <= _STALL_RTOL * f and sum(gains[-_STALL_ITERATIONS:]) <= (
+                _STALL_RTOL * f
+            ):
+                return Status.CONVERGED, "SLP: converged (gain below 1e-9 of T)", it
             delta = 0.25 * min(delta, float(np.max(np.abs(d) / x)))
             if delta <= 1e-12:
                 return Status.CONVERGED, "SLP: trust region collapsed", it
     return Status.MAX_ITER, f"SLP: iteration limit {max_iter} reached", max_iter
+
+
+def _newton_candidates(
+    tracker: _Tracker, sens: PeakSensitivity, x: FloatArray, lam: FloatArray, act: IntArray,
+    rows: tuple[IntArray, IntArray, IntArray, FloatArray], rho: FloatArray,
+    jac: scipy.sparse.csr_matrix, d_lp: FloatArray, lo: FloatArray, hi: FloatArray,
+) -> list[FloatArray]:
+    """Newton steps of the equality QP on the LP's active rows (`hstraj.optimize.curvature`).
+
+    The Lagrangian ``sum lambda_i rho_i`` of the active rows (the LP's duals) gives the
+    banded Hessian (grouped differences of its exact adjoint gradient); intervals the LP
+    left at a bound of the problem (not of the trust region) stay there.
+    """
+    seg, joint, order, tau = rows[0][act], rows[1][act], rows[2][act], rows[3][act]
+    lam_a = lam[act]
+    lim_a = tracker.limits[order - 1, joint]
+    problem = tracker.problem
+
+    def gradient(xx: FloatArray) -> FloatArray:
+        tracker.spend(1)  # one spline solve and one adjoint solve
+        return sens.ratio_gradient(xx, seg, joint, order, tau, lim_a, lam_a)[1]
+
+    def ratios(xx: FloatArray) -> FloatArray:
+        return tracker.row_ratios(sens, xx, seg, joint, order, tau)
+
+    hess = curvature.banded_hessian(gradient, x, gradient(x))
+    at_lo = (d_lp <= lo + 1e-12 * x) & (problem.lower - x >= lo - 1e-15)
+    at_hi = (d_lp >= hi - 1e-12 * x) & (problem.upper - x <= hi + 1e-15)
+    fixed = np.flatnonzero(at_lo | at_hi)
+    target = np.where(at_lo, problem.lower - x, problem.upper - x)[fixed]
+    return curvature.newton_candidates(hess, jac[act], 1.0 - rho[act], ratios, x, fixed,
+                                       target, d_lp, _MAX_STEP)
 
 
 def _drop_small(
@@ -366,7 +442,8 @@ def time_scaled_sqp(
         if start.shape != (problem.n_vars,) or not np.all(np.isfinite(start) & (start > 0)):
             raise PlanningError(f"x0 must hold {problem.n_vars} positive intervals [s]")
         if x0 is None:
-            start = saturate(lambda d: tracker.segment_ratios(d)[0], start)
+            sweeps = 4 if problem.n_vars <= DENSE_MAX_INTERVALS else _SWEEPS
+            start = saturate(lambda d: tracker.segment_ratios(d)[0], start, sweeps=sweeps)
         else:
             tracker.segment_ratios(start[None, :])
         start = np.clip(tracker.best_x if tracker.best_x is not None else start,

@@ -222,6 +222,50 @@ class PeakSensitivity:
         val = np.abs(self._horner(f0, tau))
         return tau[np.arange(tau.shape[0]), np.argmax(val, axis=1)]
 
+    def _refined(self, coef: FloatArray, order: int, tau: FloatArray) -> FloatArray:
+        """Interior tau (R,) moved by Newton on the next derivative; ends stay ends."""
+        f1, f2 = (self._derivative(coef, order + i) for i in (1, 2))
+        inner = (tau > 0.0) & (tau < 1.0)
+        t = tau[:, None].copy()
+        for _ in range(3):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = self._horner(f1, t) / self._horner(f2, t)
+            step[~np.isfinite(step)] = 0.0
+            t = np.clip(t - step, 0.0, 1.0)
+        return np.where(inner, t[:, 0], tau)
+
+    def row_peaks(
+        self, dt: ArrayLike, segment: ArrayLike, joint: ArrayLike, order: ArrayLike,
+        tau: ArrayLike,
+    ) -> tuple[FloatArray, FloatArray]:
+        """|q^(r)| at the local maxima near tau of rows (segment, joint, order) (R,) each.
+
+        Each given interior tau is moved to the nearby local maximiser at these intervals
+        (the same rows `extrema` found at a nearby point), ends stay ends: the values an
+        optimizer's linearised rows predict, without a search over the whole segment.
+
+        Returns:
+            peak (R,) [rad/s^r] and its tau (R,) [-].
+        """
+        dt = np.asarray(dt, dtype=float)
+        seg = np.asarray(segment, dtype=np.intp)
+        jnt = np.asarray(joint, dtype=np.intp)
+        order = np.asarray(order, dtype=np.intp)
+        tau = np.asarray(tau, dtype=float).copy()
+        _, vel, acc = self._solve(1.0 / dt)
+        coef = self._hermite_data(dt, vel, acc, seg, jnt) @ _HERMITE[self.degree]
+        peak = np.empty(seg.size)
+        for r in (1, 2, 3):
+            sel = np.flatnonzero(order == r)
+            if sel.size == 0:
+                continue
+            c = coef[sel]
+            if r < self.degree:
+                tau[sel] = self._refined(c, r, tau[sel])
+            f0 = self._derivative(c, r)
+            peak[sel] = np.abs(self._horner(f0, tau[sel, None])[:, 0]) / dt[seg[sel]] ** r
+        return peak, tau
+
     def extrema(
         self, dt: ArrayLike, segment: ArrayLike, joint: ArrayLike, order: ArrayLike
     ) -> tuple[IntArray, FloatArray, FloatArray]:
@@ -334,6 +378,98 @@ class PeakSensitivity:
                                           check_finite=False)
         return -x.reshape(self.n_unknowns, cols, n)
 
+    def _row_terms(
+        self, dt: FloatArray, seg: IntArray, jnt: IntArray, order: IntArray,
+        tau: ArrayLike | None, refine: bool,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+               FloatArray, FloatArray]:
+        """What every row's derivative is made of.
+
+        Returns g = 1/dt, the Cholesky factor, knot velocities and accelerations, tau, the
+        peak, dF/d(knot unknowns) (R, 2c) and the explicit dF/d dt_i (R,).
+        """
+        c, p = self.c, self.degree
+        g = 1.0 / dt
+        chol, vel, acc = self._solve(g)
+        data = self._hermite_data(dt, vel, acc, seg, jnt)  # (R, 2 + 2c)
+        table = _HERMITE[p]
+        coef = data @ table  # (R, p + 1) power coefficients in tau
+        rows = seg.size
+        given = tau is not None
+        tau = np.empty(rows) if tau is None else np.asarray(tau, dtype=float).copy()
+        w = np.empty((rows, table.shape[0]))
+        for r in (1, 2, 3):
+            sel = order == r
+            if np.any(sel):
+                if not given:
+                    tau[sel] = self._maximiser(coef[sel], r)
+                elif refine and r < p:
+                    tau[sel] = self._refined(coef[sel], r, tau[sel])
+                w[sel] = self._basis(tau[sel], r, p) @ table.T
+        h = dt[seg]
+        hr = h ** (-order.astype(float))
+        signed = hr * np.einsum("rk,rk->r", w, data)
+        sigma = np.where(signed >= 0.0, 1.0, -1.0)
+        peak = np.abs(signed)
+        # dF/d(knot unknowns): at knot i (columns 0..c-1) and knot i + 1 (c..2c-1).
+        powers = np.array([1.0, 2.0])[:c]
+        local = np.empty((rows, 2 * c))
+        local[:, :c] = sigma[:, None] * hr[:, None] * h[:, None] ** powers * w[:, 2 : 2 + c]
+        local[:, c:] = sigma[:, None] * hr[:, None] * h[:, None] ** powers * w[:, 2 + c :]
+        # Explicit d/d dt_i at fixed knot unknowns and fixed tau.
+        knot_terms = w[:, 2:] * data[:, 2:] * np.tile(powers, 2)  # d(h^k y)/dh * h = k h^k y
+        explicit = sigma * hr / h * (-order * np.einsum("rk,rk->r", w, data) + knot_terms.sum(1))
+        return g, chol, vel, acc, tau, peak, local, explicit
+
+    def ratio_gradient(
+        self, dt: ArrayLike, segment: ArrayLike, joint: ArrayLike, order: ArrayLike,
+        tau: ArrayLike, scale: ArrayLike, weights: ArrayLike,
+    ) -> tuple[FloatArray, FloatArray]:
+        """Ratios rho_i = (peak_i / scale_i)^(1 / order_i) and the gradient of sum w_i rho_i.
+
+        The adjoint form of `jacobian` for one weighted sum (a Lagrangian): one banded
+        solve with a right-hand side per joint, ``A mu = sum_i w_i dF_i/dx``, then
+        ``d/d dt_k = explicit - mu^T dRes/d dt_k``: exact (no window) and O(m + R). The
+        rows are the local maxima near the given tau (refined, as in `row_peaks`).
+
+        Args:
+            dt: intervals (m,) [s].
+            segment: segment of each row (R,).
+            joint: joint of each row (R,).
+            order: derivative of each row (R,): 1, 2 or 3.
+            tau: where each row's maximum was (R,) [-].
+            scale: each row's limit (R,) [rad/s^r].
+            weights: w (R,).
+
+        Returns:
+            rho (R,) and the gradient (m,) [1/s].
+        """
+        dt = np.asarray(dt, dtype=float)
+        seg = np.asarray(segment, dtype=np.intp)
+        jnt = np.asarray(joint, dtype=np.intp)
+        order = np.asarray(order, dtype=np.intp)
+        m, c, n = self.m, self.c, self.q.shape[1]
+        g, chol, vel, acc, _, peak, local, explicit = self._row_terms(
+            dt, seg, jnt, order, tau, True)
+        rho = (peak / np.asarray(scale, dtype=float)) ** (1.0 / order)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wt = np.where(peak > 0, np.asarray(weights, float) * rho / (order * peak), 0.0)
+        grad = np.bincount(seg, wt * explicit, minlength=m).astype(float)
+        if m == 1:
+            return rho, grad
+        b = np.zeros((self.n_unknowns, n))
+        for side in (0, 1):
+            knot = seg + side
+            ok = (knot >= 1) & (knot <= m - 1)
+            for cu in range(c):
+                np.add.at(b, (c * (knot[ok] - 1) + cu, jnt[ok]), wt[ok] * local[ok, side * c + cu])
+        mu = scipy.linalg.cho_solve_banded((chol, False), b, check_finite=False)
+        mu = mu.reshape(m - 1, c, n)  # row k - 1 holds knot k
+        right, left = self._residual_derivatives(g, vel, acc)
+        grad[1:] -= np.einsum("kcj,kcj->k", mu, right[1:])
+        grad[:-1] -= np.einsum("kcj,kcj->k", mu, left[:-1])
+        return rho, grad
+
     def jacobian(
         self,
         dt: ArrayLike,
@@ -344,6 +480,7 @@ class PeakSensitivity:
         tau: ArrayLike | None = None,
         scale: ArrayLike | None = None,
         rtol: float = 1e-10,
+        refine: bool = False,
     ) -> PeakJacobian:
         """Peaks of the rows (segment, joint, order) and their exact derivatives d peak / d dt.
 
@@ -359,6 +496,9 @@ class PeakSensitivity:
             rtol: bound on the window-edge entries times their interval, relative to the
                 row's scale (the check of the column-group stride): the entries left out
                 and the cross-talk of the column groups are at most about that size.
+            refine: move each given interior tau to the nearby local maximiser at these
+                intervals (Newton on the next derivative), so that the rows are the same
+                local maxima at a nearby point (for finite differences of the Jacobian).
 
         Returns:
             A `PeakJacobian` with peak (R,), tau (R,) and the sparse (R, m) Jacobian.
@@ -367,35 +507,10 @@ class PeakSensitivity:
         seg = np.asarray(segment, dtype=np.intp)
         jnt = np.asarray(joint, dtype=np.intp)
         order = np.asarray(order, dtype=np.intp)
-        m, c, p = self.m, self.c, self.degree
-        g = 1.0 / dt
-        chol, vel, acc = self._solve(g)
-        data = self._hermite_data(dt, vel, acc, seg, jnt)  # (R, 2 + 2c)
-        table = _HERMITE[p]
-        coef = data @ table  # (R, p + 1) power coefficients in tau
+        m, p = self.m, self.degree
+        g, chol, vel, acc, tau, peak, local, explicit = self._row_terms(
+            dt, seg, jnt, order, tau, refine)
         rows = seg.size
-        given = tau is not None
-        tau = np.empty(rows) if tau is None else np.asarray(tau, dtype=float).copy()
-        w = np.empty((rows, table.shape[0]))
-        for r in (1, 2, 3):
-            sel = order == r
-            if np.any(sel):
-                if not given:
-                    tau[sel] = self._maximiser(coef[sel], r)
-                w[sel] = self._basis(tau[sel], r, p) @ table.T
-        h = dt[seg]
-        hr = h ** (-order.astype(float))
-        signed = hr * np.einsum("rk,rk->r", w, data)
-        sigma = np.where(signed >= 0.0, 1.0, -1.0)
-        peak = np.abs(signed)
-        # dF/d(knot unknowns): at knot i (columns 0..c-1) and knot i + 1 (c..2c-1).
-        powers = np.array([1.0, 2.0])[:c]
-        local = np.empty((rows, 2 * c))
-        local[:, :c] = sigma[:, None] * hr[:, None] * h[:, None] ** powers * w[:, 2 : 2 + c]
-        local[:, c:] = sigma[:, None] * hr[:, None] * h[:, None] ** powers * w[:, 2 + c :]
-        # Explicit d/d dt_i at fixed knot unknowns and fixed tau.
-        knot_terms = w[:, 2:] * data[:, 2:] * np.tile(powers, 2)  # d(h^k y)/dh * h = k h^k y
-        explicit = sigma * hr / h * (-order * np.einsum("rk,rk->r", w, data) + knot_terms.sum(1))
         if m == 1:
             jac = scipy.sparse.csr_matrix(explicit[:, None])
             return PeakJacobian(peak, tau, jac, 0, 0.0)
