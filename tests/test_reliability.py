@@ -625,6 +625,30 @@ def test_edges_cli(
             assert w in line, line
 
 
+def test_an_output_never_replaces_a_fifo_or_a_device(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """The atomic rename would put a regular file where a FIFO or a /dev/null link was."""
+    from hstraj.io.atomic import atomic_write_text
+
+    traj = _long_result(2.0).trajectory
+    fifo = _fifo(tmp_path, "t.csv")
+    null = tmp_path / "null.json"
+    null.symlink_to("/dev/null")
+    for call in (lambda: traj.to_csv(fifo, 10.0), lambda: traj.to_json(null, 10.0),
+                 lambda: atomic_write_text(fifo, "x")):
+        with pytest.raises(hstraj.OutputError, match="atomic write would replace"):
+            call()
+    assert fifo.is_fifo() and null.is_symlink() and os.readlink(null) == "/dev/null"
+    # The command line: a FIFO named like an output in --out is refused, left as it was
+    out = tmp_path / "out"
+    out.mkdir()
+    os.mkfifo(out / "trajectory.csv")
+    code, _, err = _run(["plan", str(_case(tmp_path)), "--out", str(out), "--no-html",
+                         "--no-plots", *FAST], capsys)
+    assert code == 2 and "FIFO" in _one_line(err)
+    assert (out / "trajectory.csv").is_fifo() and _files(out) == ["trajectory.csv"]
+
+
 def test_a_long_case_name_gets_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)

@@ -11,13 +11,14 @@ from __future__ import annotations
 import errno
 import os
 import secrets
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from hstraj.errors import HstrajError, OutputError
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "check_replaceable"]
 
 
 def _reason(exc: BaseException, path: Path) -> str:
@@ -96,13 +97,39 @@ def _fsync_file(path: Path) -> None:
         os.close(fd)
 
 
-def _check_target(path: Path) -> None:
-    if path.name in ("", ".", ".."):
-        raise OutputError(f"cannot write '{path}': the path has no file name")
+def check_replaceable(path: Path) -> None:
+    """Refuse a target the atomic rename must not replace: a folder, a device, a FIFO.
+
+    The rename puts a regular file where the path was: over ``/dev/null``, a named pipe or
+    a ``/dev/stdout`` link (as root, who may write ``/dev``) it would replace the node
+    itself, not write to it. A regular file, or a link to one, is replaced as usual.
+
+    Raises:
+        OutputError: the path names such a thing (it is left as it was).
+    """
     if path.is_dir():
         raise OutputError(
             f"cannot write '{path}': the path is an existing folder; give a file name"
         )
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return  # nothing there (or a dangling link, which the rename replaces): fine
+    if not stat.S_ISREG(mode):
+        kind = next((name for test, name in (
+            (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISSOCK, "a socket"),
+            (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+            if test(mode)), "not a regular file")
+        raise OutputError(
+            f"cannot write '{path}': it is {kind}, which an atomic write would replace, not "
+            "write to; give the path of a regular file"
+        )
+
+
+def _check_target(path: Path) -> None:
+    if path.name in ("", ".", ".."):
+        raise OutputError(f"cannot write '{path}': the path has no file name")
+    check_replaceable(path)
 
 
 @contextmanager

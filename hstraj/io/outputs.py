@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hstraj.errors import OutputError
-from hstraj.io.atomic import atomic_write_text
+from hstraj.io.atomic import atomic_write_text, check_replaceable
 
 if TYPE_CHECKING:  # numpy loads only when the numbers do (the CLI's start-up stays light)
     from numpy.typing import ArrayLike
@@ -287,6 +287,7 @@ def write_outputs(
                 f"cannot write '{out / name}': the path is an existing folder; remove it or "
                 "choose another --out"
             )
+        check_replaceable(out / name)  # a FIFO or device of that name: the move would replace it
     written = WrittenFiles([out / name for name in names] + ([] if bag is None else [Path(bag)]))
     with stage_folder(out) as stage:
         doc = result.to_dict()
