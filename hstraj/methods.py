@@ -267,6 +267,8 @@ def solve(
         seed = positive_int(seed, "seed", PlanningError, minimum=0)
     if callback is not None and not callable(callback):
         raise PlanningError(f"callback must be callable or None, got {type(callback).__name__}")
+    if not isinstance(polish, (bool, np.bool_)):  # "no" would be truthy
+        raise PlanningError(f"polish must be True or False, got {polish!r}")
     start = None if x0 is None else float_array(x0, "x0", PlanningError, ndim=1)
     setup, base = int(problem.setup_evaluations), int(problem.evaluations)
     run = Run(seed, int(max_evals) - setup, stop_below, start, callback, bool(polish), max_iter,

@@ -40,6 +40,7 @@ from .urdf_text import J, joint_case, write_robot
 Q = [[0.0, 0.0], [1.0, 0.5], [0.0, 1.0]]
 LIM = hstraj.Limits([1.0, 1.0], [1.0, 1.0], [1.0, 1.0])
 ONES = [1.0, 1.0]
+TORQUE_LIM = hstraj.Limits([1.0, 1.0], [1.0, 1.0], [1.0, 1.0], torque=[5.0, 5.0])
 
 
 def _traj() -> hstraj.Trajectory:
@@ -98,6 +99,17 @@ HOLES: list[tuple[str, Callable[[], object], str]] = [
     ("Trajectory.sample 'fast'", lambda: _traj().sample("fast"), "rate_hz"),  # type: ignore[arg-type]
     ("Trajectory.sample True", lambda: _traj().sample(True), "rate_hz"),
     ("HarmonyOptions hms 'ten'", lambda: HarmonyOptions(hms="ten"), "hms"),  # type: ignore[arg-type]
+    # A memory of 10**10 harmonies asked numpy for 75 GB (MemoryError) before it was bounded.
+    ("HarmonyOptions hms 10**10", lambda: HarmonyOptions(hms=10**10, max_evals=None,
+                                                         max_iter=10), "hms"),
+    ("polish 'no'", lambda: hstraj.plan_joints(Q, LIM, polish="no"), "polish"),  # type: ignore[arg-type]
+    ("polish 1", lambda: hstraj.plan_joints(Q, LIM, polish=1), "polish"),  # type: ignore[arg-type]
+    ("inverse_dynamics 3", lambda: hstraj.plan_joints(Q, TORQUE_LIM, inverse_dynamics=3),  # type: ignore[arg-type]
+     "inverse_dynamics"),
+    ("inverse_dynamics of the wrong shape", lambda: hstraj.plan_joints(
+        Q, TORQUE_LIM, inverse_dynamics=lambda q, qd, qdd: q[:, :1]), "inverse_dynamics"),
+    ("inverse_dynamics giving strings", lambda: hstraj.plan_joints(
+        Q, TORQUE_LIM, inverse_dynamics=lambda q, qd, qdd: "tau"), "inverse_dynamics"),
 ]
 
 

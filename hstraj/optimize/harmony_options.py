@@ -17,13 +17,19 @@ from numpy.typing import ArrayLike
 from hstraj.errors import PlanningError
 from hstraj.optimize.base import _check_int, _check_positive, _check_rate, _check_real
 
+#: Largest harmony memory: the literature uses 5 to 100; the memory (hms x variables
+#: floats) and its initial evaluations are made at once, so a typo of 10**10 would ask numpy
+#: for tens of gigabytes.
+MAX_HMS = 100_000
+
 
 @dataclass(frozen=True)
 class HarmonyOptions:
     """Parameters of the harmony search (defaults: the paper's H=10, HMCR=0.95, PAR=0.35, bw=0.1).
 
     Attributes:
-        hms: harmony memory size HMS (the paper's H), >= 2.
+        hms: harmony memory size HMS (the paper's H), 2 to `MAX_HMS` (the memory is
+            allocated at once, hms x variables floats).
         hmcr: harmony memory considering rate HMCR in [0, 1].
         par: pitch adjusting rate PAR of ``"hs"`` in [0, 1].
         bw: bandwidth of ``"hs"``: a pitch adjustment moves a variable by ``u * bw``, u uniform
@@ -91,6 +97,11 @@ class HarmonyOptions:
 
     def __post_init__(self) -> None:
         _check_int(self.hms, "hms (harmony memory size)", 2)
+        if self.hms > MAX_HMS:
+            raise PlanningError(
+                f"hms (harmony memory size) must be at most {MAX_HMS}, got {self.hms!r} (the "
+                "paper's is 10; the memory is allocated at once)"
+            )
         _check_rate(self.hmcr, "hmcr")
         _check_rate(self.par, "par")
         _check_rate(self.par_min, "par_min")
@@ -171,4 +182,4 @@ def ihs_schedule(opts: HarmonyOptions, t: ArrayLike, ni: int | None = None) -> t
     return par, bw
 
 
-__all__ = ["HarmonyOptions", "ihs_schedule", "improvisation_budget"]
+__all__ = ["MAX_HMS", "HarmonyOptions", "ihs_schedule", "improvisation_budget"]

@@ -177,6 +177,11 @@ class TorqueLimit(Constraint):
             raise LimitError(f"samples must be an integer >= 3, got {samples!r}")
         if not (np.isfinite(rtol) and rtol > 0):
             raise LimitError(f"rtol must be > 0, got {rtol!r}")
+        if not callable(inverse_dynamics):
+            raise LimitError(
+                "inverse_dynamics must be a callable inv_dyn(q, qd, qdd) -> tau, got "
+                f"{type(inverse_dynamics).__name__}"
+            )
         lim.setflags(write=False)
         self.inverse_dynamics = inverse_dynamics
         self.limit: FloatArray = lim
@@ -240,11 +245,11 @@ class TorqueLimit(Constraint):
         if not ok.all():
             flat = [x[ok] for x in flat]
         zeros = np.zeros_like(flat[0])
-        both = np.asarray(self.inverse_dynamics(
+        both = self._dynamics(
             np.concatenate([flat[0], flat[0]]),
             np.concatenate([flat[1], zeros]),
             np.concatenate([flat[2], zeros]),
-        ), dtype=float)
+        )
         half = flat[0].shape[0]
         tau, g = both[:half], both[half:]
         if not ok.all():
@@ -258,8 +263,24 @@ class TorqueLimit(Constraint):
         """Gravity torques at positions q (N, n) and |g| / limit (N, n)."""
         qs = np.atleast_2d(np.asarray(q, dtype=float))
         zeros = np.zeros_like(qs)
-        g = np.asarray(self.inverse_dynamics(qs, zeros, zeros), dtype=float)
+        g = self._dynamics(qs, zeros, zeros)
         return g, np.abs(g) / self.limit
+
+    def _dynamics(self, q: FloatArray, qd: FloatArray, qdd: FloatArray) -> FloatArray:
+        """The callable's torques (N, n), checked: numbers, in the shape of q."""
+        out = self.inverse_dynamics(q, qd, qdd)
+        try:
+            tau = np.asarray(out, dtype=float)
+        except (TypeError, ValueError):
+            raise LimitError(
+                f"inverse_dynamics returned {type(out).__name__}, not torques (N, n_joints)"
+            ) from None
+        if tau.shape != q.shape:
+            raise LimitError(
+                f"inverse_dynamics(q, qd, qdd) must return torques of q's shape {q.shape} "
+                f"(N samples, n_joints), got {tau.shape}"
+            )
+        return tau
 
     def _field(self, kind: str, tau: FloatArray, g: FloatArray) -> FloatArray:
         if kind == "scale":
