@@ -266,6 +266,31 @@ def test_a_robot_of_many_links_within_the_bound_loads(tmp_path: Path) -> None:
     assert robot.n_joints == 300
 
 
+URDF_DROPS = [
+    # (label, the base URDF text -> a URDF urdfdom parses only in part)
+    ("mass nan", lambda u: u.replace('<mass value="1"/>', '<mass value="nan"/>', 2)),
+    ("mass with a unit", lambda u: u.replace('<mass value="1"/>', '<mass value="1kg"/>', 2)),
+    ("inertia of words", lambda u: u.replace('ixx="0.01"', 'ixx="small"', 2)),
+]
+
+
+@pytest.mark.parametrize(("label", "spoil"), URDF_DROPS, ids=[r[0] for r in URDF_DROPS])
+def test_a_urdf_parsed_only_in_part_is_refused(label: str, spoil: object, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """urdfdom drops an <inertial> it cannot parse (mass 0) and goes on: torques too low.
+
+    Before: the plan ran, with urdfdom's four lines on stderr and a link of mass 0.
+    """
+    urdf = write_robot(tmp_path, ARM)
+    urdf.write_text(spoil(urdf.read_text()), encoding="utf-8")  # type: ignore[operator]
+    with pytest.raises(RobotError, match="cannot be parsed and would be dropped"):
+        hstraj.load_robot(urdf)
+    case = tmp_path / "case.toml"
+    case.write_text(joint_case(urdf, Q), encoding="utf-8")
+    code, _, err = _run(["plan", str(case), "--out", str(tmp_path / "out"), *FAST], capsys)
+    assert code == 2 and "inertial" in _one_line(err).lower()
+
+
 # -- 6. mesh files of a URDF (loaded by Pinocchio and meshcat for the animation) ------------
 
 def _stl(path: Path, triangles: int) -> Path:

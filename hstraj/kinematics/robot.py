@@ -44,6 +44,10 @@ def _captured_stderr() -> Iterator[list[str]]:
     try:
         fd = sys.stderr.fileno()
     except (AttributeError, OSError, ValueError):
+        fd = 2  # sys.stderr replaced (a test's capture, an IDE): C++ still writes to fd 2
+    try:
+        os.fstat(fd)
+    except OSError:
         yield out  # no real stderr to redirect
         return
     sys.stderr.flush()
@@ -320,6 +324,16 @@ def _build_model(text: str, urdf_path: Path) -> Any:
             failure = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
     if failure:
         raise RobotError(f"{urdf_path}: Pinocchio cannot read this URDF: {_one_line(failure, log)}")
+    errors = [line.strip() for line in (log[0] if log else "").splitlines()
+              if line.strip().startswith("Error:")]
+    if errors:
+        # urdfdom dropped what it could not parse and went on: an <inertial> with mass "nan"
+        # becomes mass 0, and torques planned on it would be too low. Refuse instead.
+        detail = "; ".join(" ".join(e.split()[1:]) for e in errors[:2])
+        raise RobotError(
+            f"{urdf_path}: part of the URDF cannot be parsed and would be dropped ({detail}); "
+            "fix the URDF"
+        )
     if log and log[0].strip():
         sys.stderr.write(log[0])  # warnings of a successful parse: pass them on
     return model
