@@ -674,6 +674,27 @@ def test_an_output_never_replaces_a_fifo_or_a_device(tmp_path: Path,
     assert (out / "trajectory.csv").is_fifo() and _files(out) == ["trajectory.csv"]
 
 
+def test_limits_near_the_largest_float_plan_without_warnings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Position limits of +-1e308 (a URDF's "unlimited") overflowed a sum: two warnings."""
+    import warnings
+
+    big = 1e308
+    limits = hstraj.Limits([1.0, 1.0], [2.0, 2.0], [5.0, 5.0], [-big, -big], [big, big])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for method in ("tsqp", "hs", "sqp"):
+            result = hstraj.plan_joints(Q, limits, method=method, max_evals=60, seed=1)
+            assert result.feasible, result.message
+    urdf = write_robot(tmp_path, [J("a", "revolute", -big, big), J("b", "revolute", -big, big)])
+    case = tmp_path / "case.toml"
+    case.write_text(joint_case(urdf, Q), encoding="utf-8")
+    code, _, err = _run(["plan", str(case), "--out", str(tmp_path / "out"), "--no-plots",
+                         *FAST], capsys)
+    assert code == 0 and err == "", err
+
+
 def test_a_long_case_name_gets_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)

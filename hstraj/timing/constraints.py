@@ -378,9 +378,12 @@ class PositionRange(Constraint):
         """``[q_min - lower, upper - q_max]`` (B, 2n) [rad]; 0 where unbounded."""
         pmin, pmax = seg.position_range()
         lo, hi = self._bounds(seg.n_joints)
-        with np.errstate(invalid="ignore"):  # -inf - -inf: a refused candidate, unbounded joint
+        # -inf - -inf: a refused candidate, unbounded joint; limits near 1e308 (a URDF's
+        # "unlimited") overflow the sum, which only asks whether anything is not finite.
+        with np.errstate(invalid="ignore", over="ignore"):
             g = np.concatenate([pmin - lo, hi - pmax], axis=1)
-        if not np.isfinite(np.add.reduce(g, axis=None)):  # rare: unbounded or refused
+            total = np.add.reduce(g, axis=None)
+        if not np.isfinite(total):  # rare: unbounded or refused (or huge limits)
             g = np.nan_to_num(g, nan=-np.inf, posinf=0.0)
         return g
 
@@ -393,7 +396,8 @@ class PositionRange(Constraint):
         """Share of the range used per joint (B, n) (see the class)."""
         pmin, pmax = seg.position_range()
         lo, hi = self._bounds(seg.n_joints)
-        width = hi - lo
+        with np.errstate(over="ignore"):  # limits near +-1e308: an unbounded width
+            width = hi - lo
         # One-sided, unbounded or zero-width ranges: measure in units of 1 rad (or m).
         width = np.where(np.isfinite(width) & (width > 0.0), width, 1.0)
         with np.errstate(invalid="ignore"):
