@@ -91,6 +91,8 @@ _LP_MAX_STEP = 0.25
 #: Sweeps of `saturate` for the sparse path's start (each one evaluation; the start's
 #: distance to the optimum decides the number of costly early iterations).
 _SWEEPS = 32
+#: Intervals on each side whose segments decide an interval's arc in `_blended_step`.
+_BLEND_WINDOW = 3
 #: Stop once the accepted steps of this many iterations gained less than _STALL_RTOL of T.
 _STALL_ITERATIONS = 3
 _STALL_RTOL = 1e-9
@@ -326,9 +328,21 @@ def _sparse_lp(
         if act.size and CURVATURE_STEP:
             steps += _newton_candidates(tracker, sens, x, lam, act,
                                         (seg_r, joint_r, order_r, tau), rho_rows, jac, d,
-                                        lo, hi)
+                                        lo, hi, _MAX_STEP)
         ys = x + np.array(steps)
         r_y, excess = tracker.segment_ratios(ys)
+        if len(steps) == 2 + len(curvature.ARC):
+            # The merit is global (the largest ratio anywhere), so on a long path one
+            # region where Newton's model fails spoils the whole step: take each region's
+            # longest arc that keeps its own ratios within a tolerance, the LP's step where
+            # none does, and judge the blend with the others.
+            blend = _blended_step(steps, r_y[2:], predicted_newton(steps, f), f, x.size)
+            if blend is not None:
+                steps.append(blend)
+                y_b = x + blend
+                r_b, e_b = tracker.segment_ratios(y_b[None, :])
+                ys, r_y = np.vstack([ys, y_b]), np.vstack([r_y, r_b])
+                excess = np.concatenate([excess, e_b])
         s_y = r_y.max(axis=1) * (1 + SCALE_MARGIN)
         f_y = np.where((excess <= 0.0) & np.isfinite(s_y), ys.sum(axis=1) * s_y, np.inf)
         k = int(np.argmin(f_y))
@@ -359,10 +373,44 @@ def _sparse_lp(
     return Status.MAX_ITER, f"SLP: iteration limit {max_iter} reached", max_iter
 
 
+def predicted_newton(steps: list[FloatArray], f: float) -> float:
+    """The gain the plain Newton step (steps[1]) predicts, ``-sum(d)`` (at least 1e-12 f)."""
+    return max(-float(steps[1].sum()), 1e-12 * f)
+
+
+def _blended_step(
+    steps: list[FloatArray], r_arcs: FloatArray, predicted: float, f: float, m: int
+) -> FloatArray | None:
+    """Per interval, the longest Newton arc whose nearby segments stay within their limits.
+
+    ``steps`` holds the LP step, Newton's plain step and its arcs (`curvature.ARC`);
+    ``r_arcs`` (len(ARC), m) the segment ratios after each arc. A violation v costs about
+    f v of the time-scaled merit, so a segment is within when ``v <= 0.1 predicted / f``;
+    an interval takes the longest arc for which every segment within `_BLEND_WINDOW` of it
+    is within, else the LP's step. None when that is one of the candidates already.
+    """
+    tol = 1.0 + 0.1 * predicted / f
+    arcs = steps[2:]
+    choice = np.full(m, -1)
+    for a in range(len(arcs) - 1, -1, -1):  # shortest first: longer ones overwrite
+        ok = r_arcs[a] <= tol
+        # Every segment within the window must be within (a sliding minimum).
+        pad = np.concatenate([np.ones(_BLEND_WINDOW, bool), ok, np.ones(_BLEND_WINDOW, bool)])
+        win = np.lib.stride_tricks.sliding_window_view(pad, 2 * _BLEND_WINDOW + 1).all(axis=1)
+        choice[win] = a
+    if np.all(choice == choice[0]):
+        return None
+    out = steps[0].copy()
+    for a, arc in enumerate(arcs):
+        out[choice == a] = arc[choice == a]
+    return out
+
+
 def _newton_candidates(
     tracker: _Tracker, sens: PeakSensitivity, x: FloatArray, lam: FloatArray, act: IntArray,
     rows: tuple[IntArray, IntArray, IntArray, FloatArray], rho: FloatArray,
     jac: scipy.sparse.csr_matrix, d_lp: FloatArray, lo: FloatArray, hi: FloatArray,
+    radius: float,
 ) -> list[FloatArray]:
     """Newton steps of the equality QP on the LP's active rows (`hstraj.optimize.curvature`).
 
@@ -388,7 +436,7 @@ def _newton_candidates(
     fixed = np.flatnonzero(at_lo | at_hi)
     target = np.where(at_lo, problem.lower - x, problem.upper - x)[fixed]
     return curvature.newton_candidates(hess, jac[act], 1.0 - rho[act], ratios, x, fixed,
-                                       target, d_lp, _MAX_STEP)
+                                       target, d_lp, radius)
 
 
 def _drop_small(
