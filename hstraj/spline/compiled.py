@@ -77,9 +77,8 @@ def run_quintic(
     """
     bsz, m = dt.shape
     n = cp.shape[1]
-    nu = max(2 * (m - 1), 1)
-    band = np.empty((4, nu))
-    rhs = np.empty((nu, n))
+    band = np.empty((12, m))
+    rhs = np.empty((2 * max(m - 1, 1), n))
     work = np.empty(_WORK)
     flags = 0
     for b in range(bsz):

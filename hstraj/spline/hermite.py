@@ -220,90 +220,97 @@ def _quintic_solve(
         ends: v0, a0, v1, a1 per joint (4, n).
         zero_ends: all of ``ends`` are zero (rest to rest).
         h: the candidate's intervals (m,) [s].
-        band: scratch (4, 2 (m - 1)): the band, then its Cholesky factor.
-        rhs: scratch (2 (m - 1), n): the right-hand sides, then the solution.
+        band: scratch (12, m): the factor's blocks, knot by knot (rows 0-6), and the
+            powers 1 / h, 1 / h^2, 1 / h^3, 1 / h^4 of every segment (rows 8-11).
+        rhs: scratch (2 (m - 1), n): the solution, knot by knot (v_k, a_k).
         cp: output coefficients (6, n, B, m).
         cb: the candidate's column of cp.
 
     Returns:
-        (info, estimate): info 0, or the 1-based row where the banded Cholesky factorisation
-        met a pivot <= 0 or NaN (LAPACK's convention); the estimated condition number of the
+        (info, estimate): info 0, or the 1-based row where the Cholesky factorisation met a
+        pivot <= 0 or NaN (LAPACK's convention); the estimated condition number of the
         Jacobi-scaled system, 1 / its smallest pivot ``u_jj^2 / a_jj``.
 
-    The system is symmetric positive definite of bandwidth 3 and the same for every joint:
-    one banded Cholesky factorisation (upper band ``band[d, c] = U[c - d, c]``) and one
-    solve per joint. No explicit Jacobi scaling: Cholesky's rounding errors are governed by
-    the condition number of the Jacobi-scaled matrix whether or not it is scaled (van der
-    Sluis, Demmel).
+    The system is symmetric positive definite, block tridiagonal in the knots' (v_k, a_k)
+    and the same for every joint: its Cholesky factorisation ``A = U^T U`` is, knot by knot,
+    ``L_k L_k^T = D_k - W_k^T W_k`` with ``W_k = L_(k-1)^-1 C_k`` (D_k the knot's 2 x 2
+    block, C_k its coupling to knot k - 1; L_k lower triangular), the scalar banded Cholesky
+    in another order (the same pivots). No explicit Jacobi scaling: Cholesky's rounding
+    errors are governed by the condition number of the Jacobi-scaled matrix whether or not
+    it is scaled (van der Sluis, Demmel).
     """
     n, m = q.shape[0], h.shape[0]
-    nu = 2 * (m - 1)
+    for i in range(m):
+        g = 1.0 / h[i]
+        band[8, i], band[9, i], band[10, i], band[11, i] = (
+            g, g * g, math.pow(g, 3.0), math.pow(g, 4.0))
     smallest = math.inf
-    if nu > 0:
-        for i in range(m - 1):  # knot k = i + 1: columns 2i (v_k), 2i + 1 (a_k)
-            gl, gr = 1.0 / h[i], 1.0 / h[i + 1]
-            g2l, g2r = gl * gl, gr * gr
-            g3l, g3r = math.pow(gl, 3.0), math.pow(gr, 3.0)
-            g4l, g4r = math.pow(gl, 4.0), math.pow(gr, 4.0)
-            c = 2 * i
-            band[0, c] = 192.0 * g3l + 192.0 * g3r
-            band[0, c + 1] = 9.0 * gl + 9.0 * gr
-            band[1, c + 1] = 36.0 * g2r - 36.0 * g2l
-            first = i > 0  # knot 1 couples to the boundary (moved to the right-hand side)
-            band[1, c] = 24.0 * g2l if first else 0.0
-            band[2, c] = 168.0 * g3l if first else 0.0
-            band[2, c + 1] = -3.0 * gl if first else 0.0
-            band[3, c] = 0.0
-            band[3, c + 1] = -24.0 * g2l if first else 0.0
-            for jj in range(n):
-                dl, dr = q[jj, i + 1] - q[jj, i], q[jj, i + 2] - q[jj, i + 1]
-                rhs[c, jj] = (dl * g4l) * 360.0 + (dr * g4r) * 360.0
-                rhs[c + 1, jj] = (dl * g3l) * -60.0 + (dr * g3r) * 60.0
-        if not zero_ends:  # known boundary derivatives move to the right-hand side
-            g0, gm = 1.0 / h[0], 1.0 / h[m - 1]
-            g20, g2m = g0 * g0, gm * gm
-            g30, g3m = math.pow(g0, 3.0), math.pow(gm, 3.0)
-            for jj in range(n):
-                v0, a0, v1, a1 = ends[0, jj], ends[1, jj], ends[2, jj], ends[3, jj]
-                rhs[0, jj] -= 168.0 * g30 * v0 + 24.0 * g20 * a0
-                rhs[1, jj] -= -24.0 * g20 * v0 - 3.0 * g0 * a0
-                rhs[nu - 2, jj] -= 168.0 * g3m * v1 - 24.0 * g2m * a1
-                rhs[nu - 1, jj] -= 24.0 * g2m * v1 - 3.0 * gm * a1
-        for c in range(nu):  # banded Cholesky, column by column (left-looking)
-            for d in range(min(3, c), 0, -1):
-                r = c - d
-                s = band[d, c]
-                for t in range(max(0, c - 3), r):
-                    s -= band[r - t, r] * band[c - t, c]
-                band[d, c] = s / band[0, r]
-            diag = band[0, c]
-            s = diag
-            for d in range(1, min(3, c) + 1):
-                s -= band[d, c] * band[d, c]
-            if not s > 0.0:  # not positive definite, or NaN
-                return c + 1, math.inf
-            band[0, c] = math.sqrt(s)
-            pivot = band[0, c] * band[0, c] / diag
-            smallest = pivot if pivot < smallest else smallest
-        for jj in range(n):  # U^T y = b, then U x = y
-            for c in range(nu):
-                s = rhs[c, jj]
-                for d in range(1, min(3, c) + 1):
-                    s -= band[d, c] * rhs[c - d, jj]
-                rhs[c, jj] = s / band[0, c]
-            for c in range(nu - 1, -1, -1):
-                s = rhs[c, jj]
-                for d in range(1, min(3, nu - 1 - c) + 1):
-                    s -= band[d, c + d] * rhs[c + d, jj]
-                rhs[c, jj] = s / band[0, c]
+    l11 = l21 = l22 = 1.0
+    for k in range(m - 1):  # knot k + 1, between segments k (left) and k + 1 (right)
+        gl, gr = band[8, k], band[8, k + 1]
+        g2l, g2r = band[9, k], band[9, k + 1]
+        g3l, g3r = band[10, k], band[10, k + 1]
+        d11 = 192.0 * g3l + 192.0 * g3r
+        d12 = 36.0 * g2r - 36.0 * g2l
+        d22 = 9.0 * gl + 9.0 * gr
+        s11, s12, s22 = d11, d12, d22
+        w11 = w12 = w21 = w22 = 0.0
+        if k > 0:  # coupling to the previous knot (knot 1's is the boundary's: the rhs)
+            w11 = 168.0 * g3l / l11  # W = L_(k-1)^-1 C, C = [[168 g3l, -24 g2l],
+            w12 = -24.0 * g2l / l11  #                     [24 g2l, -3 gl]]
+            w21 = (24.0 * g2l - l21 * w11) / l22
+            w22 = (-3.0 * gl - l21 * w12) / l22
+            s11 -= w11 * w11 + w21 * w21
+            s12 -= w11 * w12 + w21 * w22
+            s22 -= w12 * w12 + w22 * w22
+        if not s11 > 0.0:  # not positive definite, or NaN
+            return 2 * k + 1, math.inf
+        l11 = math.sqrt(s11)
+        l21 = s12 / l11
+        t = s22 - l21 * l21
+        if not t > 0.0:
+            return 2 * k + 2, math.inf
+        l22 = math.sqrt(t)
+        smallest = min(smallest, min(s11 / d11, t / d22))
+        band[0, k], band[1, k], band[2, k], band[3, k] = w11, w12, w21, w22
+        band[4, k], band[5, k], band[6, k] = l11, l21, l22
     for jj in range(n):
+        # U^T y = b, knot by knot (y into rhs); b: 360 (g^4 D) on both sides for v_k,
+        # 60 (g^3 D) right minus left for a_k, less the known boundary derivatives.
+        y1 = y2 = 0.0
+        for k in range(m - 1):
+            dl, dr = q[jj, k + 1] - q[jj, k], q[jj, k + 2] - q[jj, k + 1]
+            b1 = (dl * band[11, k]) * 360.0 + (dr * band[11, k + 1]) * 360.0
+            b2 = (dl * band[10, k]) * -60.0 + (dr * band[10, k + 1]) * 60.0
+            if not zero_ends and k == 0:
+                v0, a0 = ends[0, jj], ends[1, jj]
+                b1 -= 168.0 * band[10, 0] * v0 + 24.0 * band[9, 0] * a0
+                b2 -= -24.0 * band[9, 0] * v0 - 3.0 * band[8, 0] * a0
+            if not zero_ends and k == m - 2:
+                v1, a1 = ends[2, jj], ends[3, jj]
+                b1 -= 168.0 * band[10, m - 1] * v1 - 24.0 * band[9, m - 1] * a1
+                b2 -= 24.0 * band[9, m - 1] * v1 - 3.0 * band[8, m - 1] * a1
+            r1 = b1 - (band[0, k] * y1 + band[2, k] * y2)
+            r2 = b2 - (band[1, k] * y1 + band[3, k] * y2)
+            y1 = r1 / band[4, k]
+            y2 = (r2 - band[5, k] * y1) / band[6, k]
+            rhs[2 * k, jj], rhs[2 * k + 1, jj] = y1, y2
+        x1 = x2 = 0.0
+        for k in range(m - 2, -1, -1):  # U x = y
+            r1, r2 = rhs[2 * k, jj], rhs[2 * k + 1, jj]
+            if k < m - 2:
+                r1 -= band[0, k + 1] * x1 + band[1, k + 1] * x2
+                r2 -= band[2, k + 1] * x1 + band[3, k + 1] * x2
+            x2 = r2 / band[6, k]
+            x1 = (r1 - band[5, k] * x2) / band[4, k]
+            rhs[2 * k, jj], rhs[2 * k + 1, jj] = x1, x2
+        # Segment power coefficients in tau from the Hermite data
+        # [q_i, D_i, dt v_i, dt^2 a_i, dt v_(i+1), dt^2 a_(i+1)].
+        v_r, a_r = ends[0, jj], ends[1, jj]
         for i in range(m):
             hi = h[i]
             h2 = hi * hi
-            if i == 0:
-                v_l, a_l = ends[0, jj], ends[1, jj]
-            else:
-                v_l, a_l = rhs[2 * i - 2, jj], rhs[2 * i - 1, jj]
+            v_l, a_l = v_r, a_r
             if i == m - 1:
                 v_r, a_r = ends[2, jj], ends[3, jj]
             else:
