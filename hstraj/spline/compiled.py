@@ -147,7 +147,7 @@ def run_cubic(
     kk = cp.shape[3]
     diag = np.empty((2, max(m - 1, 1)))
     rhs = np.empty((max(m - 1, 1), n))
-    scratch = np.empty((5, (n + 1) * (kk + 1)))
+    scratch = np.empty((5, 2 * (kk + 1)))
     h = np.empty(kk)
     flags = 0
     for b in range(bsz):
@@ -158,7 +158,8 @@ def run_cubic(
         if kind == 2:
             info = _endknot_solve(q, ends, dt[b], h, scratch, cp, cb)
         else:
-            h[:] = dt[b]
+            for i in range(m):  # (a loop: slice assignment costs numba seconds to compile)
+                h[i] = dt[b, i]
             if kind == 1:
                 info = _cubic_solve(q, ends, zero_ends, h, diag, rhs, cp, cb)
         if info != 0:

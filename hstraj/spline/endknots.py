@@ -91,7 +91,7 @@ def _endknot_solve(
         ends: v0, a0, v1, a1 per joint (4, n).
         dt: the candidate's intervals (m,) [s].
         h: output, its piece durations (K,), K = m + 2 [s].
-        work: scratch (5, K + 1 + n (K + 1)).
+        work: scratch (5, 2 (K + 1)).
         cp: output coefficients (4, n, B, K).
         cb: the candidate's column of cp.
 
@@ -104,58 +104,58 @@ def _endknot_solve(
     n, m = q.shape[0], dt.shape[0]
     kk = m + 2
     _pieces_into(dt, h)
-    s = work[0]  # y_e = base_e + s_e w_e at the extra knots
-    diag, lower, upper = work[1], work[2], work[3]
-    y = work[4, : n * (kk + 1)].reshape(n, kk + 1)  # knot positions, then accelerations
+    # work rows: 0 s (y_e = base_e + s_e w_e at the extra knots), 1 diag, 2 lower, 3 upper
+    # (rows k = 1..K-1 of the system in w_1..w_(K-1)), 4 the knot positions y_0..y_K of the
+    # joint at hand, then its accelerations w_0..w_K (from column K + 1).
     h0, hl = h[0], h[kk - 1]
     for k in range(kk + 1):
-        s[k] = 0.0
-    s[1] = h0 * h0 / 6.0
-    s[kk - 1] = hl * hl / 6.0
-    # Rows k = 1..K-1 (interior knots) of the tridiagonal system in w_1..w_(K-1).
+        work[0, k] = 0.0
+    work[0, 1] = h0 * h0 / 6.0
+    work[0, kk - 1] = hl * hl / 6.0
     for k in range(1, kk):
         gl, gr = 1.0 / h[k - 1], 1.0 / h[k]
-        diag[k] = 2.0 * (h[k - 1] + h[k]) + 6.0 * (gl + gr) * s[k]
-        lower[k] = h[k - 1] - 6.0 * gl * s[k - 1]  # coefficient of w_(k-1)
-        upper[k] = h[k] - 6.0 * gr * s[k + 1]  # coefficient of w_(k+1)
+        work[1, k] = 2.0 * (h[k - 1] + h[k]) + 6.0 * (gl + gr) * work[0, k]
+        work[2, k] = h[k - 1] - 6.0 * gl * work[0, k - 1]  # coefficient of w_(k-1)
+        work[3, k] = h[k] - 6.0 * gr * work[0, k + 1]  # coefficient of w_(k+1)
     for k in range(1, kk):  # forward elimination, the same for every joint
-        if diag[k] == 0.0:
+        if work[1, k] == 0.0:
             return k
         if k < kk - 1:
-            diag[k + 1] -= lower[k + 1] / diag[k] * upper[k]
+            work[1, k + 1] -= work[2, k + 1] / work[1, k] * work[3, k]
+    w0 = kk + 1  # column of w_0 in row 4
     for jj in range(n):
-        yj = y[jj]
-        yj[0] = q[jj, 0]
-        yj[1] = q[jj, 0] + h0 * ends[0, jj] + (h0 * h0 / 3.0) * ends[1, jj]
+        work[4, 0] = q[jj, 0]
+        work[4, 1] = q[jj, 0] + h0 * ends[0, jj] + (h0 * h0 / 3.0) * ends[1, jj]
         for k in range(2, kk - 1):
-            yj[k] = q[jj, k - 1]
-        yj[kk - 1] = q[jj, m] - hl * ends[2, jj] + (hl * hl / 3.0) * ends[3, jj]
-        yj[kk] = q[jj, m]
-        for k in range(1, kk):  # rhs, kept in cp's last row until solved
+            work[4, k] = q[jj, k - 1]
+        work[4, kk - 1] = q[jj, m] - hl * ends[2, jj] + (hl * hl / 3.0) * ends[3, jj]
+        work[4, kk] = q[jj, m]
+        for k in range(1, kk):  # right-hand sides, into the w slots, eliminated
             gl, gr = 1.0 / h[k - 1], 1.0 / h[k]
-            cp[3, jj, cb, k] = 6.0 * (gr * yj[k + 1] - (gl + gr) * yj[k] + gl * yj[k - 1])
-        cp[3, jj, cb, 1] -= h0 * ends[1, jj]
-        cp[3, jj, cb, kk - 1] -= hl * ends[3, jj]
+            work[4, w0 + k] = 6.0 * (
+                gr * work[4, k + 1] - (gl + gr) * work[4, k] + gl * work[4, k - 1]
+            )
+        work[4, w0 + 1] -= h0 * ends[1, jj]
+        work[4, w0 + kk - 1] -= hl * ends[3, jj]
         for k in range(2, kk):
-            cp[3, jj, cb, k] -= lower[k] / diag[k - 1] * cp[3, jj, cb, k - 1]
-        w = cp[2, jj, cb]  # accelerations w_0..w_(K-1) (w_K = a1 is ends[3])
-        w[0] = ends[1, jj]
-        w[kk - 1] = cp[3, jj, cb, kk - 1] / diag[kk - 1]
+            work[4, w0 + k] -= work[2, k] / work[1, k - 1] * work[4, w0 + k - 1]
+        work[4, w0] = ends[1, jj]
+        work[4, w0 + kk] = ends[3, jj]
+        work[4, w0 + kk - 1] = work[4, w0 + kk - 1] / work[1, kk - 1]
         for k in range(kk - 2, 0, -1):
-            w[k] = (cp[3, jj, cb, k] - upper[k] * w[k + 1]) / diag[k]
-        yj[1] += s[1] * w[1]
-        yj[kk - 1] += s[kk - 1] * w[kk - 1]
+            work[4, w0 + k] = (work[4, w0 + k] - work[3, k] * work[4, w0 + k + 1]) / work[1, k]
+        work[4, 1] += work[0, 1] * work[4, w0 + 1]
+        work[4, kk - 1] += work[0, kk - 1] * work[4, w0 + kk - 1]
         # Piece k: q(tau) = y_k + tau (D_k - h^2 (2 w_k + w_(k+1)) / 6) + tau^2 h^2 w_k / 2
         #                   + tau^3 h^2 (w_(k+1) - w_k) / 6.
         for k in range(kk):
             h2 = h[k] * h[k]
-            w_l = w[k]
-            w_r = w[k + 1] if k < kk - 1 else ends[3, jj]
-            cp[0, jj, cb, k] = yj[k]
-            cp[1, jj, cb, k] = (yj[k + 1] - yj[k]) - h2 * (2.0 * w_l + w_r) / 6.0
+            y_l, y_r = work[4, k], work[4, k + 1]
+            w_l, w_r = work[4, w0 + k], work[4, w0 + k + 1]
+            cp[0, jj, cb, k] = y_l
+            cp[1, jj, cb, k] = (y_r - y_l) - h2 * (2.0 * w_l + w_r) / 6.0
+            cp[2, jj, cb, k] = 0.5 * h2 * w_l
             cp[3, jj, cb, k] = h2 * (w_r - w_l) / 6.0
-        for k in range(kk):
-            cp[2, jj, cb, k] = 0.5 * (h[k] * h[k]) * w[k]
     return 0
 
 
