@@ -72,7 +72,7 @@ class PeakEvaluator:
             np.ascontiguousarray(np.max(self.q_via, axis=0)[:, None]),
         )
         # One candidate's coefficients, reused by every call (not kept), and the status
-        # arrays of a single candidate's call (`peaks_into`).
+        # arrays of a single candidate's call.
         self._scratch = np.empty((self.degree + 1, n, 1, self._pieces))
         self._status = np.empty(1, dtype=np.int64)
         self._estimate = np.empty(1)
@@ -121,37 +121,24 @@ class PeakEvaluator:
         return self._hermite.coefficients(arr, True)
 
     def _run(self, arr: FloatArray, per_segment: bool, batched: bool) -> tuple[FloatArray, ...]:
-        """Peaks (5, B, n) and, with ``per_segment``, per-piece maxima (3, B, K, n)."""
-        bsz = arr.shape[0]
-        out = np.empty((5, bsz, self._hermite.n))
-        seg = (
-            np.empty((3, bsz, self._pieces, self._hermite.n)) if per_segment
-            else compiled._NO_SEGMENTS
-        )
-        compiled.run(
-            self._hermite, arr, self._scratch, keep=False,
-            ends=self._ends, out=out, seg=seg, per_segment=per_segment, batched=batched,
-        )
-        return out, seg
+        """Peaks (5, B, n) and, with ``per_segment``, per-piece maxima (3, B, K, n).
 
-    def peaks_into(self, arr: FloatArray, out: FloatArray) -> None:
-        """Peaks of one candidate into out (5, 1, n): the optimizers' cheapest call.
-
-        Args:
-            arr: intervals (1, m) [s], float64 C-contiguous, checked (`_check_dt`).
-            out: position min, max, |v|, |a|, |j| maxima per joint (written).
-
-        Raises:
-            SplineError: as `peaks`.
+        One call of the compiled entry point; a single candidate reuses the status arrays.
         """
-        h = self._hermite
+        bsz, n, h = arr.shape[0], self._hermite.n, self._hermite
+        out = np.empty((5, bsz, n))
+        seg = np.empty((3, bsz, self._pieces, n)) if per_segment else compiled._NO_SEGMENTS
+        if bsz == 1:
+            status, estimate = self._status, self._estimate
+        else:
+            status, estimate = np.empty(bsz, dtype=np.int64), np.empty(bsz)
         flags = self._entry(
-            h.kind, h.q, h.ends, h.zero_ends, arr, self._scratch, False, self._ends[0],
-            self._ends[1], True, True, out, compiled._NO_SEGMENTS, False, self._status,
-            self._estimate,
+            h.kind, h.q, h.ends, h.zero_ends, compiled._plain(arr), self._scratch, False,
+            self._ends[0], self._ends[1], True, True, out, seg, per_segment, status, estimate,
         )
         if flags:
-            compiled.raise_for(flags, self.degree, h.m, self._status, self._estimate, False)
+            compiled.raise_for(flags, self.degree, h.m, status, estimate, batched)
+        return out, seg
 
     def peaks(self, dt: ArrayLike) -> Peaks:
         """Exact peaks of the spline with intervals ``dt``.
@@ -165,9 +152,8 @@ class PeakEvaluator:
         Raises:
             SplineError: bad dt, or intervals so disparate that the system is ill-conditioned.
         """
-        arr = compiled._plain(_check_dt(dt, self._hermite.m, batched=False))
-        out = np.empty((5, 1, self._hermite.n))
-        self.peaks_into(arr, out)
+        arr = _check_dt(dt, self._hermite.m, batched=False)
+        out, _ = self._run(arr, False, False)
         return Peaks._trusted(out[:, 0, :], self.rest_to_rest)
 
     def peaks_batch(

@@ -21,9 +21,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hstraj.errors import SplineError
-from hstraj.spline import compiled
 from hstraj.spline.evaluator import PeakEvaluator
-from hstraj.spline.hermite import _check_dt
+from hstraj.spline.peaks import PEAK_KEYS
 from hstraj.timing.constraints import (
     AccelerationLimit,
     Constraint,
@@ -72,7 +71,6 @@ class KinematicObjective:
         self._limits = [(row, k, lim.tolist()) for row, k, lim in zip(
             rows, degrees, limits, strict=True)]
         self._ranges = [(lo.tolist(), hi.tolist(), tol) for lo, hi, tol in ranges]
-        self._out = np.empty((5, 1, evaluator.n_joints))
 
     @classmethod
     def from_constraints(
@@ -110,13 +108,13 @@ class KinematicObjective:
             Evaluation of a batch of one; None for a candidate the spline refuses (the
             general path gives it infinite peaks).
         """
-        ev = self.evaluator
-        try:
-            arr = compiled._plain(_check_dt(x, ev.n_intervals, batched=False))
-            ev.peaks_into(arr, self._out)
+        if x.ndim != 1:
+            return None
+        try:  # the evaluator's public batch call (what the general path uses, and counts)
+            batch = self.evaluator.peaks_batch(x[None, :])
         except SplineError:
             return None
-        peaks = self._out[:, 0].tolist()  # 5 rows of n floats
+        peaks = [batch[key][0].tolist() for key in PEAK_KEYS]  # 5 rows of n floats
         # Peak over limit, then the largest over the joints (numpy's division and maximum).
         tops = [max([p / lim for p, lim in zip(peaks[row], limit, strict=True)])
                 for row, _, limit in self._limits]
