@@ -583,3 +583,18 @@ def test_peaks_batch_per_segment(rng):
         ref = reference_peaks(spl, t[i : i + 2], samples=300)
         np.testing.assert_allclose(seg["jerk"][0, i], ref["jerk"], rtol=1e-9)
         np.testing.assert_allclose(seg["velocity"][0, i], ref["velocity"], rtol=1e-9)
+
+
+def test_threads_may_share_an_evaluator(rng):
+    # The compiled kernel releases the GIL; each call has its own scratch arrays.
+    from concurrent.futures import ThreadPoolExecutor
+
+    q = smooth_path(rng, 30, 6)
+    ev = PeakEvaluator(q, 5)
+    dts = rng.uniform(0.3, 1.5, (64, 29))
+    alone = [ev.peaks_batch(d[None, :]) for d in dts]
+    with ThreadPoolExecutor(4) as pool:
+        shared = list(pool.map(lambda d: ev.peaks_batch(d[None, :]), list(dts) * 4))
+    for k, pk in enumerate(shared):
+        for key, value in pk.items():
+            np.testing.assert_array_equal(value, alone[k % len(dts)][key])

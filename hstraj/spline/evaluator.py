@@ -71,11 +71,7 @@ class PeakEvaluator:
             np.ascontiguousarray(np.min(self.q_via, axis=0)[:, None]),
             np.ascontiguousarray(np.max(self.q_via, axis=0)[:, None]),
         )
-        # One candidate's coefficients, reused by every call (not kept), and the status
-        # arrays of a single candidate's call.
-        self._scratch = np.empty((self.degree + 1, n, 1, self._pieces))
-        self._status = np.empty(1, dtype=np.int64)
-        self._estimate = np.empty(1)
+        self._scratch_shape = (self.degree + 1, n, 1, self._pieces)  # one candidate's coefficients
         self._entry = compiled.run_quintic if self.degree == 5 else compiled.run_cubic
 
     @property
@@ -123,17 +119,16 @@ class PeakEvaluator:
     def _run(self, arr: FloatArray, per_segment: bool, batched: bool) -> tuple[FloatArray, ...]:
         """Peaks (5, B, n) and, with ``per_segment``, per-piece maxima (3, B, K, n).
 
-        One call of the compiled entry point; a single candidate reuses the status arrays.
+        One call of the compiled entry point (it releases the GIL: every call has its own
+        scratch arrays, so that threads may share an evaluator).
         """
         bsz, n, h = arr.shape[0], self._hermite.n, self._hermite
         out = np.empty((5, bsz, n))
         seg = np.empty((3, bsz, self._pieces, n)) if per_segment else compiled._NO_SEGMENTS
-        if bsz == 1:
-            status, estimate = self._status, self._estimate
-        else:
-            status, estimate = np.empty(bsz, dtype=np.int64), np.empty(bsz)
+        status, estimate = np.empty(bsz, dtype=np.int64), np.empty(bsz)
         flags = self._entry(
-            h.kind, h.q, h.ends, h.zero_ends, compiled._plain(arr), self._scratch, False,
+            h.kind, h.q, h.ends, h.zero_ends, compiled._plain(arr),
+            np.empty(self._scratch_shape), False,
             self._ends[0], self._ends[1], True, True, out, seg, per_segment, status, estimate,
         )
         if flags:
