@@ -6,6 +6,9 @@ quintic (rest to rest) and the paper's clamped cubic; the 20..200 paths are the 
 independent reference (``results/long_path_reference.json``). Side by side, in one run:
 
 - ``tsqp``: hstraj's default (`hstraj.optimize.tsqp.time_scaled_sqp`, this tree);
+- ``tsqp_slp``: the same without its Newton step (``tsqp.CURVATURE_STEP = False``: the
+  trust-region sequential LP alone, which converges linearly where intervals touch no
+  limit), with the peers' time limit;
 - ``tsqp_before``: tsqp as it was before issue 15 (dense SLSQP, forward-difference Jacobians
   of m + 1 candidates, the cache fixed), copied below (`_before_tsqp`);
 - ``slsqp_segments``: plain scipy SLSQP on the per-segment ratios (hstraj's evaluator), with
@@ -14,15 +17,15 @@ independent reference (``results/long_path_reference.json``). Side by side, in o
   sizes given by ``--paper-sizes`` only (their 20 000-evaluation budget; they do not approach
   the optimum there, which is the point of running them).
 
-Every run of a peer has a wall-time limit (``--time-limit``, default 30 s; tsqp's is
-``--tsqp-time-limit``, 600 s) and every run the 20 000-evaluation budget: a run stopped by
+Every run of a peer has a wall-time limit (``--time-limit``, default 20 s; tsqp's is
+``--tsqp-time-limit``, 120 s) and every run the 20 000-evaluation budget: a run stopped by
 either keeps its best feasible timing and is marked. sqp and nhs run on the quintic only.
 Per run: optimizer wall time, evaluations, total
 time, the exact verdict (`_common.exact_check`), and the gap to the reference (20..200 via
 points) or to the best total of the run's methods (marked "best"). Writes
 ``results/scale.json``, ``results/scale.md`` and the log-log plot ``docs/scale.png``.
 
-    .venv/bin/python benchmarks/scale.py                  # ~15-30 min on the shared box
+    .venv/bin/python benchmarks/scale.py                  # ~30 min on the shared box
     .venv/bin/python benchmarks/scale.py --sizes 6,20 --degrees quintic --quiet   # smoke
 """
 
@@ -44,6 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 from reference_long_paths import FORMS, LIMITS_DEG, SEED, random_walk  # noqa: E402
 
+import hstraj.optimize.tsqp as tsqp  # noqa: E402
 from hstraj.optimize.tsqp import saturate, time_scaled_sqp  # noqa: E402
 from hstraj.planner import plan_joints  # noqa: E402
 from hstraj.timing.limits import Limits  # noqa: E402
@@ -167,14 +171,18 @@ def _run(method: str, q: np.ndarray, spline: str, limits: Limits, args: argparse
     else:
         problem = TimingProblem(q, limits, degree)
         t0 = time.perf_counter()
-        if method == "tsqp":
-            deadline = t0 + args.tsqp_time_limit
+        if method in ("tsqp", "tsqp_slp"):
+            deadline = t0 + (args.tsqp_time_limit if method == "tsqp" else args.time_limit)
 
             def stop_tsqp(_: Any) -> None:
                 if time.perf_counter() > deadline:
                     raise StopIteration
 
-            opt = time_scaled_sqp(problem, max_evals=args.max_evals, callback=stop_tsqp)
+            tsqp.CURVATURE_STEP = method == "tsqp"
+            try:
+                opt = time_scaled_sqp(problem, max_evals=args.max_evals, callback=stop_tsqp)
+            finally:
+                tsqp.CURVATURE_STEP = True
             nfev = int(opt.nfev)  # candidates and Jacobians
         elif method == "tsqp_before":
             opt = _before_tsqp(problem, args.max_evals, args.time_limit)
@@ -242,10 +250,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default=",".join(map(str, SIZES)))
     ap.add_argument("--degrees", default="quintic,cubic_clamped")
-    ap.add_argument("--methods", default="tsqp,tsqp_before,slsqp_segments")
+    ap.add_argument("--methods", default="tsqp,tsqp_slp,tsqp_before,slsqp_segments")
     ap.add_argument("--paper-sizes", default="20,50", help="sizes at which sqp and nhs run")
-    ap.add_argument("--time-limit", type=float, default=30.0, help="per run of the peers [s]")
-    ap.add_argument("--tsqp-time-limit", type=float, default=600.0, help="per tsqp run [s]")
+    ap.add_argument("--time-limit", type=float, default=20.0, help="per run of the peers [s]")
+    ap.add_argument("--tsqp-time-limit", type=float, default=120.0, help="per tsqp run [s]")
     ap.add_argument("--max-evals", type=int, default=20_000)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     ap.add_argument("--plot", type=Path, default=ROOT / "docs" / "scale.png")

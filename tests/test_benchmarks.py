@@ -210,7 +210,8 @@ def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> 
     assert len(written) == 1
     data = json.loads(written[0].read_text())
     if script == "scale.py":
-        assert {r["method"] for r in data["runs"]} == {"tsqp", "tsqp_before", "slsqp_segments"}
+        assert {r["method"] for r in data["runs"]} == {"tsqp", "tsqp_slp", "tsqp_before",
+                                                       "slsqp_segments"}
         assert all(r["feasible"] for r in data["runs"]) and (tmp_path / "scale.png").is_file()
     elif script == "long_path_sweep.py":
         assert data["summary"]["paths"] == 3 and data["summary"]["crashes"] == 0
