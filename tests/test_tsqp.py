@@ -151,3 +151,45 @@ def test_message_says_it_is_tsqp(case) -> None:
     problem = TimingProblem(q, lim, 5)
     res = time_scaled_sqp(problem, max_evals=2000)
     assert res.message.startswith("tsqp"), res.message
+
+
+def _short_random_problem(rng: np.random.Generator) -> TimingProblem:
+    n, n_via = int(rng.integers(2, 7)), int(rng.integers(3, 12))
+    q = np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+    lim = Limits(rng.uniform(1, 3, n), rng.uniform(3, 10, n), rng.uniform(20, 80, n))
+    return TimingProblem(q, lim, int(rng.choice([3, 5])))
+
+
+def test_short_paths_converge_where_joints_trade_the_tightest_limit(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Regression of the dense path: SLSQP on each segment's tightest ratio (a maximum over
+    joints and derivatives, not smooth where two trade places) hit its 200-iteration limit
+    on 8 of 31 random 2-10 interval problems (2600-4000 evaluations); on the rows of
+    `segment_rows` every one converges, to the answer of the sparse path (its own rows: one
+    per local peak, linear programs with Newton steps)."""
+    for _ in range(12):
+        problem = _short_random_problem(rng)
+        res = time_scaled_sqp(problem)
+        assert res.status == Status.CONVERGED, res.message
+        assert res.nfev < 1500, res.message
+        assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
+        with monkeypatch.context() as m:
+            m.setattr(tsqp, "DENSE_MAX_INTERVALS", 0)
+            other = time_scaled_sqp(TimingProblem(problem.q_via, problem.constraint_list,
+                                                  problem.degree))
+        assert res.fun <= other.fun * (1 + 1e-7)
+
+
+def test_segment_rows_are_the_segment_ratios_before_their_maximum(
+    rng: np.random.Generator,
+) -> None:
+    for _ in range(4):
+        problem = _short_random_problem(rng)
+        dt = rng.uniform(0.5, 2.0, (5, problem.n_vars))
+        rows, excess = problem.segment_rows(dt)
+        r, excess2 = problem.segment_ratios(dt)
+        assert rows.shape == (5, 3 * problem.n_joints * problem.n_vars)
+        np.testing.assert_allclose(rows.reshape(5, -1, problem.n_vars).max(axis=1), r,
+                                   rtol=1e-14)
+        np.testing.assert_array_equal(excess, excess2)

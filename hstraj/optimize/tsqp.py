@@ -81,6 +81,12 @@ class TSQPOptions:
 #: Up to this many intervals the subproblem is SLSQP's dense one (cheapest per iteration
 #: there); above, the sparse trust-region linear program (`benchmarks/scale.py` measures both).
 DENSE_MAX_INTERVALS = 10
+# SLSQP's rows: those within this fraction of their segment's tightest ratio (all ratios are
+# on the time-scaling scale, so the fraction does not change when the timing is stretched),
+# re-chosen at most this many times.
+_DENSE_BAND = 0.6
+_DENSE_ROUNDS = 3
+_DENSE_RECHOOSE = 0.99  # a row left out above this fraction of its segment's kept rows
 #: Whether the sparse path adds the equality-QP (Newton) step to the LP step each iteration.
 CURVATURE_STEP = True
 #: Largest step of the linear program, relative to each interval (its trust region).
@@ -127,17 +133,36 @@ class _Tracker(Tracker):
         """Tightest ratio of every segment r (B, m) and the position excess (B,), counted."""
         self.spend(dt.shape[0])
         r, excess = self.problem.segment_ratios(dt)
-        # Every evaluated candidate, time-scaled, is a feasible timing: keep the best.
-        s = r.max(axis=1) * (1.0 + SCALE_MARGIN)
-        ok = (excess <= 0.0) & np.isfinite(s)
-        if np.any(ok):
-            totals = np.where(ok, dt.sum(axis=1) * np.where(s > 0, s, 1.0), np.inf)
-            k = int(np.argmin(totals))
-            self.improve(dt[k] * (s[k] if s[k] > 0 else 1.0), float(totals[k]))
-        if self.best_x is not None:
+        self._keep_best(dt, r, excess)
+        return r, excess
+
+    def segment_rows(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Every row's ratio (B, R) (`TimingProblem.segment_rows`) and the excess, counted."""
+        self.spend(dt.shape[0])
+        rows, excess = self.problem.segment_rows(dt)
+        self._keep_best(dt, rows, excess)
+        return rows, excess
+
+    def _keep_best(self, dt: FloatArray, r: FloatArray, excess: FloatArray) -> None:
+        """Every evaluated candidate, time-scaled, is a feasible timing: keep the best."""
+        if dt.shape[0] == 1:  # SLSQP's line search: plain floats cost less than arrays
+            s = float(r.max(initial=0.0)) * (1.0 + SCALE_MARGIN)
+            if excess[0] <= 0.0 and math.isfinite(s):
+                s = s if s > 0 else 1.0
+                total = float(dt.sum()) * s
+                if total < self.best_f:
+                    self.improve(dt[0] * s, total)
+        else:
+            s_b = r.max(axis=1) * (1.0 + SCALE_MARGIN)
+            ok = (excess <= 0.0) & np.isfinite(s_b)
+            if np.any(ok):
+                s_b = np.where(s_b > 0, s_b, 1.0)
+                totals = np.where(ok, dt.sum(axis=1) * s_b, np.inf)
+                k = int(np.argmin(totals))
+                self.improve(dt[k] * s_b[k], float(totals[k]))
+        if self.callback is not None and self.best_x is not None:
             self.notify(self.callback, OptimizeResult(x=self.best_x, fun=self.best_f,
                                                       nfev=self.nfev))
-        return r, excess
 
     def row_jacobian(
         self, sens: PeakSensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
@@ -226,20 +251,54 @@ def _dense(
     tracker: _Tracker, sens: PeakSensitivity | None, start: FloatArray, max_iter: int,
     ftol: float,
 ) -> tuple[Status, str, int]:
-    """SLSQP on the tightest ratio of every segment, forward-difference Jacobians.
+    """SLSQP on the segments' ratios that can bind, forward-difference Jacobians.
 
     For short paths (and for constraints the analytic Jacobians do not cover): one
-    constraint per segment, and the Jacobian as one batch of m + 1 candidates through the
-    batched evaluator, which at this size costs less than the analytic Jacobian (numpy's
-    per-call overhead dominates both).
+    constraint per segment, joint and limit (`TimingProblem.segment_rows`), and the
+    Jacobian as one batch of m + 1 candidates through the batched evaluator, which at this
+    size costs less than the analytic Jacobian. One row per segment (its tightest ratio)
+    would be fewer, but not smooth where two joints trade that segment's tightest limit:
+    there SLSQP zigzags until its iteration limit (200 iterations, 2600-4000 evaluations on
+    random 6-10 interval paths that the rows solve in under 20 iterations). SLSQP's
+    subproblem grows costly past some 60 rows (0.3 -> 7 ms per iteration from 50 to 100
+    rows), so it is given the rows within `_DENSE_BAND` of their segment's tightest; if a
+    row left out comes near binding its segment at the answer (`_DENSE_RECHOOSE`), the rows
+    are chosen again there and SLSQP goes on.
     """
     del sens  # the analytic Jacobian does not pay at this size
     problem = tracker.problem
+    m = problem.n_vars
+    x = start
+    all_rows, _ = tracker.segment_rows(x[None, :])
+    keep = np.zeros(all_rows.shape[1], dtype=bool)
+    res = None
+    nit = 0
+    for _ in range(_DENSE_ROUNDS):
+        blocks = all_rows.shape[1] // m  # rows are blocks of m intervals
+        seg_max = np.tile(all_rows[0].reshape(blocks, m).max(axis=0), blocks)
+        if res is not None:
+            kept_max = np.where(keep, all_rows[0], 0.0).reshape(blocks, m).max(axis=0)
+            if not np.any(~keep & (all_rows[0] > _DENSE_RECHOOSE * np.tile(kept_max, blocks))):
+                break  # no row left out comes near binding its segment
+        keep |= all_rows[0] >= _DENSE_BAND * seg_max
+        res = _slsqp_rows(tracker, np.flatnonzero(keep), x, max_iter, ftol)
+        nit += int(res.nit)
+        x = np.clip(np.asarray(res.x, dtype=float), problem.lower, problem.upper)
+        all_rows, _ = tracker.segment_rows(x[None, :])  # the last iterate, every row
+    assert res is not None
+    status = Status.CONVERGED if res.success else Status.MAX_ITER
+    return status, f"SLSQP: {res.message}", nit
+
+
+def _slsqp_rows(
+    tracker: _Tracker, keep: IntArray, start: FloatArray, max_iter: int, ftol: float
+) -> OptimizeResult:
+    """One SLSQP run on the rows ``keep`` of `TimingProblem.segment_rows` (and the excess)."""
     last: dict[bytes, FloatArray] = {}
 
     def rows(xs: FloatArray) -> FloatArray:
-        r, excess = tracker.segment_ratios(xs)
-        return np.concatenate([1.0 - r, -excess[:, None]], axis=1)
+        r, excess = tracker.segment_rows(xs)
+        return np.concatenate([1.0 - r[:, keep], -excess[:, None]], axis=1)
 
     def constraints(x: FloatArray) -> FloatArray:
         key = x.tobytes()
@@ -255,15 +314,12 @@ def _dense(
         last[x.tobytes()] = g[0]
         return np.asarray(((g[1:] - g[0]) / h[:, None]).T)
 
-    res = minimize(
+    return minimize(
         lambda x: float(np.sum(x)), start, jac=lambda x: np.ones_like(x),
-        bounds=problem.bounds, method="SLSQP",
+        bounds=tracker.problem.bounds, method="SLSQP",
         constraints=[{"type": "ineq", "fun": constraints, "jac": jacobian}],
         options={"maxiter": max_iter, "ftol": ftol},
     )
-    tracker.segment_ratios(np.asarray(res.x, dtype=float)[None, :])  # the last iterate
-    status = Status.CONVERGED if res.success else Status.MAX_ITER
-    return status, f"SLSQP: {res.message}", int(res.nit)
 
 
 def _sparse_lp(
@@ -501,6 +557,14 @@ def time_scaled_sqp(
         run = _dense if dense else _sparse_lp
         limit = max_iter if max_iter is not None else (200 if dense else 1000)
         status, message, nit = run(tracker, sens, start, limit, ftol)
+        if dense and status != Status.CONVERGED and max_iter is None and (
+            _sparse_eligible(problem) and tracker.best_x is not None
+        ):
+            # SLSQP stalls where a row's own peak jumps between two local maxima; the
+            # sparse path has one row per local maximum: it finishes from the best point.
+            sens = PeakSensitivity(problem.q_via, problem.degree)
+            status, more, it = _sparse_lp(tracker, sens, tracker.best_x.copy(), 1000, ftol)
+            message, nit = f"{message}; then {more}", nit + it
         message = f"tsqp: {message}"  # what ran is tsqp; SLSQP / SLP is its inner solver
     except StopRun as stop:
         status, message = stop.status, f"tsqp: {stop.message}"

@@ -313,12 +313,16 @@ class TimingProblem:
                 if not per_segment:
                     scale = scale.max(axis=1, keepdims=True)
             np.maximum(r, scale, out=r)
-        excess = np.zeros(bsz)
+        return r, tops, self._excess(seg)
+
+    def _excess(self, seg: SegmentBatch) -> FloatArray:
+        """How far the candidates are outside the scale-invariant constraints (B,), >= 0."""
+        excess = np.zeros(seg.batch_size)
         for c in self._invariant:
             np.maximum(excess, -c.margins(seg).min(axis=1) - c.tolerance, out=excess)
         np.maximum(excess, 0.0, out=excess)
         excess[np.isnan(excess)] = np.inf  # a constraint that cannot tell: broken
-        return r, tops, excess
+        return excess
 
     def evaluate(self, x: ArrayLike, *, scaled: bool | None = None) -> Evaluation:
         """Evaluate candidates in the problem's limit mode.
@@ -444,9 +448,43 @@ class TimingProblem:
         """
         d = np.atleast_2d(np.asarray(dt, dtype=float))
         r, _, excess = self._assess(d, per_segment=True, raw=False)
+        self._observe_stretch(d, r.max(axis=1), excess)
+        return r, excess
+
+    def segment_rows(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The rows of `segment_ratios` before their maximum: per constraint, joint, interval.
+
+        A homogeneous constraint of degree k gives one row per (joint, interval), ``ratio **
+        (1 / k)``; one that is not, one row per interval (its `min_scale`). So
+        ``rows.max(axis=1) == segment_ratios(dt)[0].max(axis=1)``; but each row is smooth
+        where the per-segment maximum is not (two joints trading a segment's tightest
+        limit), which tsqp's SLSQP needs to converge.
+
+        Args:
+            dt: intervals (B, m) [s].
+
+        Returns:
+            rows (B, R) [-] and the excess of the scale-invariant constraints (B,).
+        """
+        d = np.atleast_2d(np.asarray(dt, dtype=float))
+        seg = self.segments(d)
+        rows = []
+        for c in self._scalable:
+            k = c.homogeneous_degree
+            if k:  # (B, pieces, joints) -> (B, joints, intervals)
+                per = self.evaluator.per_interval(c.ratios(seg).transpose(0, 2, 1))
+                rows.append(root(per, k).reshape(d.shape[0], -1))
+            else:
+                rows.append(self.evaluator.per_interval(c.min_scale(seg)))
+        out = np.concatenate(rows, axis=1) if rows else np.zeros((d.shape[0], 0))
+        excess = self._excess(seg)
+        self._observe_stretch(d, out.max(axis=1, initial=0.0), excess)
+        return out, excess
+
+    def _observe_stretch(self, d: FloatArray, worst: FloatArray, excess: FloatArray) -> None:
+        """Count a batch whose overall stretch is ``worst`` (B,) and tell the observer."""
         self.evaluations += d.shape[0]
         if self.observer is not None:
-            worst = r.max(axis=1)
             if self.rest_to_rest:
                 # Stretching by s* = max_i r_i makes any candidate feasible with its
                 # tightest limit touching (the "scaled" reading, as `evaluate` gives it).
@@ -454,7 +492,6 @@ class TimingProblem:
                 self.observer(d * s[:, None], d.sum(axis=1) * s, excess <= 0.0)
             else:
                 self.observer(d, d.sum(axis=1), (worst <= 1.0 + RATIO_TOL) & (excess <= 0.0))
-        return r, excess
 
     def to_intervals(self, x: ArrayLike) -> FloatArray:
         """The intervals dt (m,) [s] a solution x stands for (scaled in ``"scaled"`` mode).
