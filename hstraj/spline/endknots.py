@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from hstraj.spline.jit import njit
+from hstraj.spline.jit import helper, njit
 
 FloatArray = NDArray[np.float64]
 
@@ -39,7 +39,7 @@ def via_piece_index(m: int) -> NDArray[np.intp]:
     return np.concatenate(([0], np.arange(2, m + 1), [m + 2]))
 
 
-@njit
+@helper
 def _pieces_into(dt: FloatArray, h: FloatArray) -> None:
     """Piece durations h (m + 2,) of one candidate's intervals dt (m,): see `piece_intervals`."""
     m = dt.shape[0]
@@ -79,7 +79,7 @@ def piece_intervals(dt: FloatArray) -> FloatArray:
     return h
 
 
-@njit
+@helper
 def _endknot_solve(
     q: FloatArray, ends: FloatArray, dt: FloatArray, h: FloatArray, work: FloatArray,
     cp: FloatArray, cb: int,

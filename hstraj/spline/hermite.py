@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.checks import float_array
 from hstraj.errors import SplineError
-from hstraj.spline.jit import njit
+from hstraj.spline.jit import helper
 from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
@@ -208,7 +208,7 @@ def _boundary_arrays(
 # follow from the Hermite data [q_i, D_i, dt v_i, dt^2 a_i, dt v_{i+1}, dt^2 a_{i+1}].
 
 
-@njit
+@helper
 def _quintic_solve(
     q: FloatArray, ends: FloatArray, zero_ends: bool, h: FloatArray, band: FloatArray,
     rhs: FloatArray, cp: FloatArray, cb: int,
@@ -326,7 +326,7 @@ def _quintic_solve(
     return 0, 1.0 / smallest if smallest < math.inf else 1.0
 
 
-@njit
+@helper
 def _cubic_solve(
     q: FloatArray, ends: FloatArray, zero_ends: bool, h: FloatArray, diag: FloatArray,
     rhs: FloatArray, cp: FloatArray, cb: int,

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from hstraj.errors import SplineError
 from hstraj.spline.hermite import _bad_rows_message
-from hstraj.spline.jit import njit
+from hstraj.spline.jit import helper
 
 FloatArray = NDArray[np.float64]
 
@@ -54,13 +54,14 @@ _BP, _ACC, _JERK, _BP9, _VEL9, _ACC9, _WORK = 0, 5, 10, 15, 24, 33, 42
 
 # Helpers are written out where they are used (Horner sums, clipping to [0, 1], copysign):
 # every compiled function costs numba a fixed share of the first run's compilation, and a
-# callee is re-optimised inside each caller. The notation in the comments:
+# callee is re-optimised inside each caller. The helpers here are `helper`s (compiled into
+# their entry point, without a dispatcher of their own). The notation in the comments:
 #   clip01(x): x clipped to [0, 1], NaN -> 1 and -inf -> 0 (roots that do not exist);
 #   signed(x, s): |x| with the sign of s (math.copysign, which numba cannot cache);
 #   maxabs(peak, v): max(peak, |v|), NaN-propagating (a NaN peak makes the peaks non-finite).
 
 
-@njit
+@helper
 def _newton(
     f: tuple[float, float, float, float, float],
     df: tuple[float, float, float, float, float],
@@ -121,7 +122,7 @@ def _newton(
     return x if x <= hi else hi
 
 
-@njit
+@helper
 def _cubic_segment(
     cp: FloatArray, j: int, b: int, i: int, use_ends: bool
 ) -> tuple[float, float, float, float, float]:
@@ -159,7 +160,7 @@ def _cubic_segment(
     return lo, hi, vel, acc, jerk
 
 
-@njit
+@helper
 def _quintic_segment(
     cp: FloatArray, j: int, b: int, i: int, use_ends: bool, work: FloatArray
 ) -> tuple[float, float, float, float, float]:
