@@ -181,9 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args: argparse.Namespace | None = None
-    previous = None
-    try:  # the SIGTERM handler too is set inside, so that any interrupt is one line
-        previous = _on_sigterm()
+    previous: dict[int, Any] = {}
+    _RECEIVED.clear()
+    try:  # the signal handlers too are set inside, so that any interrupt is one line
+        previous = _on_signals()
         args = build_parser().parse_args(argv)
         from hstraj.logs import configure_cli_logging
 
@@ -196,18 +197,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "batch":
             return _cmd_batch(args)
         return _cmd_ik(args)
-    except Terminated:
-        print("hstraj: terminated; no partial file was left behind", file=sys.stderr)
-        return 128 + signal.SIGTERM
-    except KeyboardInterrupt:
-        print("hstraj: interrupted; no partial file was left behind", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Terminated (SIGTERM) is one too
+        return _interrupted(signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
     except HstrajError as exc:
+        if _RECEIVED:  # an interrupt that a library turned into another error
+            return _interrupted(_RECEIVED[0])
         if getattr(args, "debug", False):
             raise
         print(f"hstraj: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except Exception as exc:  # a bug of ours: still one line unless --debug
+        if _RECEIVED:  # e.g. numpy's ImportError for an interrupt inside its C import
+            return _interrupted(_RECEIVED[0])
         if getattr(args, "debug", False):
             raise
         print(
@@ -217,26 +218,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 3
     finally:
-        _restore_sigterm(previous)
+        _restore_signals(previous)
 
 
-def _on_sigterm() -> Any:
-    """Make SIGTERM raise `Terminated` (main thread only); returns the handler it replaced."""
+#: Signals received during the current `main` run (an interrupt inside a C extension's
+#: import can reach us as that library's ImportError; this says what it was).
+_RECEIVED: list[int] = []
+
+
+def _interrupted(signum: int) -> int:
+    what = "terminated" if signum == signal.SIGTERM else "interrupted"
+    print(f"hstraj: {what}; no partial file was left behind", file=sys.stderr)
+    return 128 + int(signum)
+
+
+def _on_signals() -> dict[int, Any]:
+    """SIGINT raises KeyboardInterrupt and SIGTERM `Terminated`, each noted in `_RECEIVED`.
+
+    Main thread only (elsewhere nothing is set); returns the handlers it replaced.
+    """
 
     def handler(signum: int, frame: Any) -> None:
-        raise Terminated
+        _RECEIVED.append(signum)
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
-    try:
-        return signal.signal(signal.SIGTERM, handler)
-    except (ValueError, OSError, AttributeError):  # not the main thread, or no SIGTERM
-        return None
-
-
-def _restore_sigterm(previous: Any) -> None:
-    if previous is not None:
+    previous: dict[int, Any] = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
         try:
-            signal.signal(signal.SIGTERM, previous)
-        except (ValueError, OSError):  # pragma: no cover
+            previous[signum] = signal.signal(signum, handler)
+        except (ValueError, OSError, AttributeError):  # not the main thread, or no such signal
+            pass
+    return previous
+
+
+def _restore_signals(previous: dict[int, Any]) -> None:
+    for signum, handler in previous.items():
+        try:
+            signal.signal(signum, handler)
+        except (ValueError, OSError, TypeError):  # pragma: no cover
             pass
 
 

@@ -816,3 +816,30 @@ def test_a_signal_at_start_up_is_at_most_one_line(command: str, sig: signal.Sign
     # SIGTERM before the handler is set ends the process silently (-15), which is clean too
     assert proc.returncode in (0, 130, 143, -signal.SIGINT, -signal.SIGTERM), err
     assert not (tmp_path / "out").exists() or proc.returncode == 0 or _files(tmp_path / "out") == []
+
+
+@pytest.mark.parametrize(("sig", "code", "word"), [(signal.SIGINT, 130, "interrupted"),
+                                                    (signal.SIGTERM, 143, "terminated")])
+def test_an_interrupt_a_library_turns_into_its_own_error_is_still_an_interrupt(
+    sig: int, code: int, word: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """numpy turns a KeyboardInterrupt inside its C extension's import into an ImportError
+    ("Importing the numpy C-extensions failed", seen once in CI as exit 3, "internal
+    error"); the command line knows a signal arrived and says so."""
+    import hstraj.cli as cli
+
+    def cmd_plan(args: object) -> int:
+        try:
+            os.kill(os.getpid(), sig)
+            time.sleep(5.0)  # the handler raises here
+        except KeyboardInterrupt as exc:
+            raise ImportError("Importing the numpy C-extensions failed.") from exc
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_plan", cmd_plan)
+    assert main(["plan", str(_case(tmp_path)), "--out", str(tmp_path / "out")]) == code
+    err = capsys.readouterr().err
+    assert _one_line(err) == f"hstraj: {word}; no partial file was left behind"
+    # the handlers are restored: this process's SIGINT is Python's own again
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
