@@ -310,8 +310,18 @@ def test_max_evals_caps_every_evaluation(kind: str, method: str,
         seen[0] += out is not None  # None: the general path (segments) takes it
         return out
 
+    def counted_rows(real_rows: Any) -> Any:
+        def rows(self: KinematicObjective, d: Any) -> Any:
+            out = real_rows(self, d)
+            seen[0] += 0 if out is None else d.shape[0]  # None: segments takes them
+            return out
+        return rows
+
     monkeypatch.setattr(TimingProblem, "segments", counted)
     monkeypatch.setattr(KinematicObjective, "evaluate", counted_one)
+    for name in ("segment_rows", "segment_ratios"):  # tsqp's per-segment fast path
+        monkeypatch.setattr(KinematicObjective, name,
+                            counted_rows(getattr(KinematicObjective, name)))
     kw = dict(BUDGET_KINDS[kind])
     limits = kw.pop("limits", BUDGET_LIM)
     if kind == "x0" and method in ("nhs", "ihs", "hs"):

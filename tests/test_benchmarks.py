@@ -187,6 +187,20 @@ def test_bench_export_smoke(tmp_path: Path) -> None:
     assert row["max_relative_difference"] < 1e-11
 
 
+def test_bench_plan_smoke(tmp_path: Path) -> None:
+    """bench_plan runs before (HEAD) and after, and both plan QH165 to the same result."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.syspath_prepend(str(BENCH))
+        bench_plan = importlib.import_module("bench_plan")
+    assert bench_plan.main(["--quick", "--before", "HEAD", "--out", str(tmp_path),
+                            "--quiet"]) == 0
+    rows = json.loads((tmp_path / "plan.json").read_text())["splines"]
+    assert [r["spline"] for r in rows] == ["quintic", "cubic", "cubic-paper"]
+    for r in rows:
+        assert r["evaluations"]["before"] == r["evaluations"]["after"] > 0
+        assert r["relative_difference"] <= 1e-12 and r["median_wall_time"]["after"] > 0
+
+
 @pytest.mark.parametrize(
     "script,args",
     [

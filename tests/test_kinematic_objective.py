@@ -13,7 +13,14 @@ import copy
 import numpy as np
 import pytest
 
-from hstraj.timing.constraints import AccelerationLimit, Constraint, SegmentBatch, VelocityLimit
+from hstraj.timing.constraints import (
+    AccelerationLimit,
+    Constraint,
+    JerkLimit,
+    PositionRange,
+    SegmentBatch,
+    VelocityLimit,
+)
 from hstraj.timing.limits import Limits
 from hstraj.timing.problem import TimingProblem
 
@@ -56,6 +63,41 @@ def test_fast_path_equals_the_general_path(rng, mode, degree, extra, bounded):
         feasible += bool(ok)
     assert fast.evaluations == general.evaluations
     assert 0 < feasible < len(xs)  # both kinds were compared
+
+
+@pytest.mark.parametrize(("degree", "extra"), [(5, False), (3, False), (3, True)])
+@pytest.mark.parametrize("ranges", [0, 1, 2])
+def test_segment_rows_fast_path_equals_the_general_path(rng, degree, extra, ranges):
+    """tsqp's per-segment rows and ratios: the same bits, batches with refused rows too."""
+    n_via, n = 7, 3
+    q = np.cumsum(rng.normal(scale=0.4, size=(n_via, n)), axis=0)
+    v, a, j = np.full(n, 1.5), np.full(n, 3.0), np.full(n, 9.0)
+    probe = TimingProblem(q, Limits(v, a, j), degree, extra_knots=extra)
+    xs = probe.lower + rng.random((40, probe.n_vars)) * (probe.upper - probe.lower)
+    low = np.median(probe.evaluator.peaks_batch(xs)["position_min"], axis=0)
+    cons: list[Constraint] = [JerkLimit(j), VelocityLimit(v), AccelerationLimit(a)]
+    if ranges:  # a bound that some candidates' position range crosses
+        cons.append(PositionRange(np.minimum(low, q.min(axis=0)), q.max(axis=0) + 10.0))
+    if ranges == 2:  # a second range (renamed: constraint names are distinct)
+        second = PositionRange(q.min(axis=0) - 1.0, q.max(axis=0) + 0.01)
+        second.name = "range2"
+        cons.append(second)
+    fast = TimingProblem(q, cons, degree, extra_knots=extra)
+    general = copy.copy(fast)
+    general._single = None
+    assert fast._single is not None
+    batches = [xs[:1], xs[1:8], xs[8:]]
+    bad = xs[:4].copy()
+    bad[2, 1] = -1.0  # refused by the spline: infinite peaks on the general path
+    for d in [*batches, bad]:
+        for name in ("segment_rows", "segment_ratios"):
+            (ra, ea), (rb, eb) = getattr(fast, name)(d), getattr(general, name)(d)
+            np.testing.assert_array_equal(ra, rb)
+            np.testing.assert_array_equal(ea, eb)
+    assert fast.evaluations == general.evaluations
+    if ranges:
+        _, excess = fast.segment_rows(xs)
+        assert 0 < np.count_nonzero(excess) < len(xs)  # both kinds were compared
 
 
 def test_fast_path_calls_the_observer(rng):

@@ -152,14 +152,18 @@ class _Tracker(Tracker):
                 total = float(dt.sum()) * s
                 if total < self.best_f:
                     self.improve(dt[0] * s, total)
-        else:
-            s_b = r.max(axis=1) * (1.0 + SCALE_MARGIN)
-            ok = (excess <= 0.0) & np.isfinite(s_b)
-            if np.any(ok):
-                s_b = np.where(s_b > 0, s_b, 1.0)
-                totals = np.where(ok, dt.sum(axis=1) * s_b, np.inf)
-                k = int(np.argmin(totals))
-                self.improve(dt[k] * s_b[k], float(totals[k]))
+        else:  # a Jacobian's batch: the same arithmetic on floats, the first best row
+            best, k_best, s_best = math.inf, -1, 1.0
+            rows = zip(r.max(axis=1).tolist(), excess.tolist(), dt.sum(axis=1).tolist(),
+                       strict=True)
+            for k, (top, ex, length) in enumerate(rows):
+                s = top * (1.0 + SCALE_MARGIN)
+                if ex <= 0.0 and math.isfinite(s):
+                    s = s if s > 0 else 1.0
+                    if length * s < best:
+                        best, k_best, s_best = length * s, k, s
+            if k_best >= 0:
+                self.improve(dt[k_best] * s_best, best)
         if self.callback is not None and self.best_x is not None:
             self.notify(self.callback, OptimizeResult(x=self.best_x, fun=self.best_f,
                                                       nfev=self.nfev))
@@ -298,7 +302,10 @@ def _slsqp_rows(
 
     def rows(xs: FloatArray) -> FloatArray:
         r, excess = tracker.segment_rows(xs)
-        return np.concatenate([1.0 - r[:, keep], -excess[:, None]], axis=1)
+        out = np.empty((xs.shape[0], keep.shape[0] + 1))
+        np.subtract(1.0, r[:, keep], out=out[:, :-1])
+        np.negative(excess, out=out[:, -1])
+        return out
 
     def constraints(x: FloatArray) -> FloatArray:
         key = x.tobytes()

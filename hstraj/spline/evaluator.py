@@ -174,9 +174,12 @@ class PeakEvaluator:
         arr = _check_dt(dt, self._hermite.m, batched=True)
         out, seg = self._run(arr, per_segment, True)
         arrays = dict(zip(PEAK_KEYS, out, strict=True))
+        pieces = per_segment and (per_piece or not isinstance(self._hermite, EndKnotCubic))
         if per_segment:
             for key, per in zip(PEAK_KEYS[2:], seg, strict=True):
                 if isinstance(self._hermite, EndKnotCubic) and not per_piece:  # -> intervals
                     per = np.maximum.reduceat(per, self._hermite.via_index[:-1], axis=1)
                 arrays[key] = per
-        return PeakBatch(arrays, rest_to_rest=self.rest_to_rest)
+        batch = PeakBatch(arrays, rest_to_rest=self.rest_to_rest)
+        batch.stacked = (out, seg if pieces else None)  # what the values are views of
+        return batch

@@ -92,11 +92,17 @@ class PeakBatch(dict[str, FloatArray]):
 
     A plain dict with one extra attribute, ``rest_to_rest``, so that :func:`time_scale` can
     refuse peaks of splines whose boundary conditions do not scale.
+
+    ``stacked``, when the evaluator sets it, holds the arrays the values are views of: the
+    whole-trajectory peaks (5, B, n) in `PEAK_KEYS` order and the per-piece velocity,
+    acceleration and jerk maxima (3, B, K, n) (per-segment calls on pieces only), so that a
+    caller can reduce over all of them in one numpy call.
     """
 
     def __init__(self, arrays: Mapping[str, FloatArray], *, rest_to_rest: bool) -> None:
         super().__init__(arrays)
         self.rest_to_rest = bool(rest_to_rest)
+        self.stacked: tuple[FloatArray, FloatArray | None] | None = None
 
 
 PeaksLike = Peaks | Mapping[str, ArrayLike]

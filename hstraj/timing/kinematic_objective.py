@@ -10,6 +10,10 @@ in the same order as `TimingProblem.evaluate` and `TimingProblem.objective`, so 
 equal bit for bit (``tests/test_kinematic_objective.py`` checks it against the general
 path). Anything else (a batch, a custom or torque constraint, a candidate the spline
 refuses) goes the general way.
+
+`segment_rows` and `segment_ratios` do the same for tsqp's per-segment rows of a batch
+(`TimingProblem.segment_rows` / `segment_ratios`): the same numpy operations on the
+evaluator's per-segment peaks, without a `SegmentBatch` and one `Constraint` call per limit.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from hstraj.timing.constraints import (
     JerkLimit,
     PositionRange,
     VelocityLimit,
+    root,
 )
 
 FloatArray = NDArray[np.float64]
@@ -71,6 +76,15 @@ class KinematicObjective:
         self._limits = [(row, k, lim.tolist()) for row, k, lim in zip(
             rows, degrees, limits, strict=True)]
         self._ranges = [(lo.tolist(), hi.tolist(), tol) for lo, hi, tol in ranges]
+        # The same stacked, for batches: limits (c, 1, 1, n); ranges (r, 2, 1, n) as
+        # (lower, upper) with signs (-1, 1), so that (ends - range) sign is what is over.
+        self._keys = [PEAK_KEYS[row] for row in rows]
+        self._all_three = self._keys == list(PEAK_KEYS[2:])  # the evaluator's (3, B, K, n)
+        self._limit_stack = np.asarray(limits, dtype=float)[:, None, None, :]
+        self._range_stack = np.array([(lo, hi) for lo, hi, _ in ranges], dtype=float)[
+            :, :, None, :] if ranges else None
+        self._range_sign = np.array([-1.0, 1.0])[:, None, None]
+        self._range_tols = [tol for _, _, tol in ranges]
 
     @classmethod
     def from_constraints(
@@ -142,3 +156,80 @@ class KinematicObjective:
             ratio = math.inf
         return dt, float(np.add.reduce(dt)), ratio, excess
 
+
+    def _segment_peaks(self, d: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """Per-piece peak ratios of a batch d (B, m) and its position excess (B,), or None.
+
+        The ratios are ``peak / limit`` (c, B, K, n) for the c derivative limits in order.
+        None (the general path's turn) for a batch the spline refuses (it gives the refused
+        rows infinite peaks) or whose excess is not finite (its margins need the general
+        path's care with infinities and NaN). The excess is `TimingProblem._excess`'s: the
+        least of ``[q_min - lower, upper - q_max]`` is minus the largest of ``[lower -
+        q_min, q_max - upper]`` (IEEE subtraction is antisymmetric, so bit for bit).
+        """
+        ev = self.evaluator
+        try:
+            batch = (ev.peaks_batch(d, per_segment=True, per_piece=True) if ev.extra_knots
+                     else ev.peaks_batch(d, per_segment=True))  # as `TimingProblem` asks
+        except SplineError:
+            return None
+        whole, seg = batch.stacked if batch.stacked is not None else (None, None)
+        if whole is None or seg is None or not self._all_three:
+            seg = np.stack([batch[key] for key in self._keys])
+            whole = np.stack((batch["position_min"], batch["position_max"]))
+        ratios = seg / self._limit_stack
+        if self._range_stack is None:
+            return ratios, np.zeros(d.shape[0])
+        # (lower - q_min, q_max - upper) per range, then the largest over both and the joints
+        over = np.maximum.reduce((whole[:2] - self._range_stack) * self._range_sign,
+                                 axis=(1, 3))  # (r, B)
+        excess = np.maximum(over[0] - self._range_tols[0], 0.0)
+        for top, tol in zip(over[1:], self._range_tols[1:], strict=True):
+            np.maximum(excess, top - tol, out=excess)
+        if not math.isfinite(np.add.reduce(excess)):
+            return None
+        return ratios, excess
+
+    def segment_rows(self, d: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """`TimingProblem.segment_rows` of a batch d (B, m) [s], or None for the general path.
+
+        Returns:
+            rows (B, R) [-] (per limit, joint and interval: ``(peak / limit) ** (1 / k)``)
+            and the excess (B,) [rad].
+        """
+        got = self._segment_peaks(d)
+        if got is None:
+            return None
+        ratios, excess = got
+        # (c, B, K, n) -> (B, c, n, m), rooted per limit, then rows in (limit, joint, interval)
+        if self.evaluator.extra_knots:  # the maximum over an interval's pieces, then the root
+            per = self.evaluator.per_interval(ratios.transpose(1, 0, 3, 2))
+            for i, k in enumerate(self._degrees):
+                if k > 1:
+                    per[:, i] = root(per[:, i], k)
+            return per.reshape(d.shape[0], -1), excess
+        for row, k in zip(ratios, self._degrees, strict=True):  # pieces are the intervals
+            if k == 2:
+                np.sqrt(row, out=row)
+            elif k == 3:
+                np.cbrt(row, out=row)
+            elif k > 3:
+                row[...] = root(row, k)
+        return ratios.transpose(1, 0, 3, 2).reshape(d.shape[0], -1), excess
+
+    def segment_ratios(self, d: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+        """`TimingProblem.segment_ratios` of a batch d (B, m) [s], or None (general path).
+
+        Returns:
+            r (B, m) [-] (each segment's tightest ``(peak / limit) ** (1 / k)``) and the
+            excess (B,) [rad].
+        """
+        got = self._segment_peaks(d)
+        if got is None:
+            return None
+        ratios, excess = got
+        tops = self.evaluator.per_interval(np.maximum.reduce(ratios, axis=3))  # (c, B, m)
+        r = np.zeros(d.shape)
+        for top, k in zip(tops, self._degrees, strict=True):
+            np.maximum(r, root(top, k), out=r)
+        return r, excess

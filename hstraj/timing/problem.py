@@ -447,7 +447,11 @@ class TimingProblem:
             within them; [rad] for the position range).
         """
         d = np.atleast_2d(np.asarray(dt, dtype=float))
-        r, _, excess = self._assess(d, per_segment=True, raw=False)
+        fast = self._single.segment_ratios(d) if self._single is not None else None
+        if fast is not None:  # built-in kinematic limits: the same numbers, less overhead
+            r, excess = fast
+        else:
+            r, _, excess = self._assess(d, per_segment=True, raw=False)
         self._observe_stretch(d, r.max(axis=1), excess)
         return r, excess
 
@@ -467,6 +471,10 @@ class TimingProblem:
             rows (B, R) [-] and the excess of the scale-invariant constraints (B,).
         """
         d = np.atleast_2d(np.asarray(dt, dtype=float))
+        fast = self._single.segment_rows(d) if self._single is not None else None
+        if fast is not None:  # built-in kinematic limits: the same numbers, less overhead
+            self._observe_stretch(d, fast[0].max(axis=1, initial=0.0), fast[1])
+            return fast
         seg = self.segments(d)
         rows = []
         for c in self._scalable:
