@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -193,3 +195,18 @@ def test_segment_rows_are_the_segment_ratios_before_their_maximum(
         np.testing.assert_allclose(rows.reshape(5, -1, problem.n_vars).max(axis=1), r,
                                    rtol=1e-14)
         np.testing.assert_array_equal(excess, excess2)
+
+
+@pytest.mark.parametrize("n_via", [5, 40])
+def test_a_path_that_does_not_move_takes_the_lower_bounds(n_via: int) -> None:
+    """Every joint still at every via point (found by probing: 40 of them made the sparse
+    path divide 0 / 0 and end FAILED): any timing meets the limits, so the answer is the
+    intervals' lower bounds, on either subproblem, without a warning."""
+    lim = Limits(np.full(3, 2.0), np.full(3, 6.0), np.full(3, 40.0))
+    problem = TimingProblem(np.ones((n_via, 3)), lim, 5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = time_scaled_sqp(problem)
+    assert res.status == Status.CONVERGED, res.message
+    np.testing.assert_allclose(res.x, problem.lower, rtol=1e-12)
+    assert res.fun == pytest.approx(problem.lower.sum(), rel=1e-12)

@@ -349,6 +349,9 @@ def _sparse_lp(
     x = start.copy()
     r, _ = tracker.segment_ratios(x[None, :])
     scale = r.max()
+    if not scale > 0:  # nothing moves: every timing meets every limit, the bounds decide
+        tracker.segment_ratios(lower[None, :])
+        return Status.CONVERGED, "SLP: nothing moves, so the intervals' lower bounds", 0
     x, r = x * scale * (1 + SCALE_MARGIN), r[0] / (scale * (1 + SCALE_MARGIN))
     f = float(x.sum())
     delta = _LP_MAX_STEP  # trust-region radius, relative to each interval
