@@ -32,6 +32,10 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import write_results  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = """
@@ -125,10 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(spline, rep, {k: round(v[-1]["plan_wall"], 2) for k, v in runs.items()},
                       flush=True)
             record["results"][spline] = {mode: summary(r) for mode, r in runs.items()}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "startup.json").write_text(json.dumps(record, indent=2) + "\n")
-    (args.out / "startup.md").write_text(markdown(record))
-    print(markdown(record))
+    write_results(record, markdown(record), args.out, "startup", quiet=False)
     return 0
 
 

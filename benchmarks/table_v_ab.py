@@ -23,6 +23,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import write_results  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = (("paper", "hs"), ("paper", "nhs"), ("hstraj", "nhs"), ("hstraj", "ihs"),
            ("hstraj", "hs"))
@@ -102,10 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         })
     record = {"before": str(roots["a"]), "after": str(roots["b"]), "runs": args.runs,
               "load_average_at_end": list(os.getloadavg()), "summary": summary, "every_run": runs}
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "table_v_ab.json").write_text(json.dumps(record, indent=2) + "\n")
-    (args.out / "table_v_ab.md").write_text(markdown(record))
-    print(markdown(record))
+    write_results(record, markdown(record), args.out, "table_v_ab", quiet=False)
     return 0
 
 
