@@ -145,25 +145,19 @@ class _Tracker(Tracker):
 
     def _keep_best(self, dt: FloatArray, r: FloatArray, excess: FloatArray) -> None:
         """Every evaluated candidate, time-scaled, is a feasible timing: keep the best."""
-        if dt.shape[0] == 1:  # SLSQP's line search: plain floats cost less than arrays
-            s = float(r.max(initial=0.0)) * (1.0 + SCALE_MARGIN)
-            if excess[0] <= 0.0 and math.isfinite(s):
+        # On plain floats (SLSQP's line search evaluates one candidate at a time, a Jacobian
+        # a batch of m + 1; either way arrays cost more than floats); the first best row.
+        best, k_best, s_best = math.inf, -1, 1.0
+        rows = zip(r.max(axis=1, initial=0.0).tolist(), excess.tolist(),
+                   dt.sum(axis=1).tolist(), strict=True)
+        for k, (top, ex, length) in enumerate(rows):
+            s = top * (1.0 + SCALE_MARGIN)
+            if ex <= 0.0 and math.isfinite(s):
                 s = s if s > 0 else 1.0
-                total = float(dt.sum()) * s
-                if total < self.best_f:
-                    self.improve(dt[0] * s, total)
-        else:  # a Jacobian's batch: the same arithmetic on floats, the first best row
-            best, k_best, s_best = math.inf, -1, 1.0
-            rows = zip(r.max(axis=1).tolist(), excess.tolist(), dt.sum(axis=1).tolist(),
-                       strict=True)
-            for k, (top, ex, length) in enumerate(rows):
-                s = top * (1.0 + SCALE_MARGIN)
-                if ex <= 0.0 and math.isfinite(s):
-                    s = s if s > 0 else 1.0
-                    if length * s < best:
-                        best, k_best, s_best = length * s, k, s
-            if k_best >= 0:
-                self.improve(dt[k_best] * s_best, best)
+                if length * s < best:
+                    best, k_best, s_best = length * s, k, s
+        if k_best >= 0:
+            self.improve(dt[k_best] * s_best, best)
         if self.callback is not None and self.best_x is not None:
             self.notify(self.callback, OptimizeResult(x=self.best_x, fun=self.best_f,
                                                       nfev=self.nfev))
@@ -278,13 +272,11 @@ def _dense(
     res = None
     nit = 0
     for _ in range(_DENSE_ROUNDS):
-        blocks = all_rows.shape[1] // m  # rows are blocks of m intervals
-        seg_max = np.tile(all_rows[0].reshape(blocks, m).max(axis=0), blocks)
         if res is not None:
-            kept_max = np.where(keep, all_rows[0], 0.0).reshape(blocks, m).max(axis=0)
-            if not np.any(~keep & (all_rows[0] > _DENSE_RECHOOSE * np.tile(kept_max, blocks))):
+            kept_max = _segment_max(np.where(keep, all_rows[0], 0.0), m)
+            if not np.any(~keep & (all_rows[0] > _DENSE_RECHOOSE * kept_max)):
                 break  # no row left out comes near binding its segment
-        keep |= all_rows[0] >= _DENSE_BAND * seg_max
+        keep |= all_rows[0] >= _DENSE_BAND * _segment_max(all_rows[0], m)
         res = _slsqp_rows(tracker, np.flatnonzero(keep), x, max_iter, ftol)
         nit += int(res.nit)
         x = np.clip(np.asarray(res.x, dtype=float), problem.lower, problem.upper)
@@ -292,6 +284,11 @@ def _dense(
     assert res is not None
     status = Status.CONVERGED if res.success else Status.MAX_ITER
     return status, f"SLSQP: {res.message}", nit
+
+
+def _segment_max(rows: FloatArray, m: int) -> FloatArray:
+    """Each row's segment maximum, row by row: rows (R,) are blocks of the m intervals."""
+    return np.tile(rows.reshape(-1, m).max(axis=0), rows.size // m)
 
 
 def _slsqp_rows(
