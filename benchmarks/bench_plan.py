@@ -7,7 +7,8 @@ folder, "after" the working tree; each round runs one worker process per tree, a
 first (the machine is shared), and each worker plans every spline form ``--plans`` times
 after one warm-up plan (the compiled kernels load from numba's cache). The table gives the
 medians over every plan, their ratio, and the ratio to the issue's 15 ms; the script stops
-if before and after differ in total time (beyond 1e-12 relative) or evaluation count.
+if before and after differ in total time (beyond 1e-12 relative). Evaluation counts are
+shown for both (a change may save evaluations without changing the answer).
 
 Run from the project root:
 
@@ -120,19 +121,19 @@ def main(argv: list[str] | None = None) -> int:
             "speedup": med["before"] / med["after"],
             "below_issue": ISSUE_BEFORE / med["after"],
         })
-        if rel > 1e-12 or first["after"]["evaluations"] != first["before"]["evaluations"]:
+        if rel > 1e-12:
             raise SystemExit(f"{spline}: before and after differ: {rows[-1]}")
     args.out.mkdir(parents=True, exist_ok=True)
     write_json(args.out / "plan.json", {
         "before": args.before, "rounds": rounds, "plans": plans,
         "issue_before_s": ISSUE_BEFORE, "machine": machine_info(1), "splines": rows})
     if not args.quiet:
-        print(f"{'spline':12} {'T [s]':>12} {'evals':>5} {'before ms':>9} {'after ms':>8} "
+        print(f"{'spline':12} {'T [s]':>12} {'evals':>7} {'before ms':>9} {'after ms':>8} "
               f"{'ratio':>6} {'15ms/after':>10}")
         for r in rows:
-            mt = r["median_wall_time"]
+            mt, ev = r["median_wall_time"], r["evaluations"]
             print(f"{r['spline']:12} {r['total_time']['after']:12.9f} "
-                  f"{r['evaluations']['after']:5d} {mt['before'] * 1e3:9.3f} "
+                  f"{ev['before']:3d}/{ev['after']:<3d} {mt['before'] * 1e3:9.3f} "
                   f"{mt['after'] * 1e3:8.3f} {r['speedup']:6.2f} {r['below_issue']:10.2f}")
     return 0
 

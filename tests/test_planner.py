@@ -149,16 +149,21 @@ def test_penalty_line_search_evaluates_each_spline_once(monkeypatch) -> None:
     from hstraj.timing.problem import TimingProblem
 
     rows: list[tuple[float, ...]] = []
-    real = PeakEvaluator.peaks_batch
+    real, real_stacked = PeakEvaluator.peaks_batch, PeakEvaluator.stacked_peaks
 
     def spy(self, dt, per_segment=False):
         rows.extend(tuple(r) for r in np.atleast_2d(dt))
         return real(self, dt, per_segment=per_segment)
 
+    def spy_stacked(self, dt):  # the per-segment ratios (the default upper bounds)
+        rows.extend(tuple(r) for r in np.atleast_2d(dt))
+        return real_stacked(self, dt)
+
     def no_feasible(self, x):
         raise AssertionError("feasible() called: the penalised value already says it")
 
     monkeypatch.setattr(PeakEvaluator, "peaks_batch", spy)
+    monkeypatch.setattr(PeakEvaluator, "stacked_peaks", spy_stacked)
     monkeypatch.setattr(TimingProblem, "feasible", no_feasible)
     for preset in (None, "paper"):
         rows.clear()

@@ -20,7 +20,14 @@ from scipy.optimize import minimize_scalar
 from hstraj.errors import SplineError
 from hstraj.spline.bspline import JointSpline, interpolate_bspline
 from hstraj.spline.evaluator import PeakEvaluator
-from hstraj.spline.peaks import PeakBatch, Peaks, peak_ratios, position_excess, time_scale
+from hstraj.spline.peaks import (
+    PEAK_KEYS,
+    PeakBatch,
+    Peaks,
+    peak_ratios,
+    position_excess,
+    time_scale,
+)
 from hstraj.timing.limits import Boundary, Limits
 
 if sys.version_info >= (3, 11):
@@ -583,6 +590,25 @@ def test_peaks_batch_per_segment(rng):
         ref = reference_peaks(spl, t[i : i + 2], samples=300)
         np.testing.assert_allclose(seg["jerk"][0, i], ref["jerk"], rtol=1e-9)
         np.testing.assert_allclose(seg["velocity"][0, i], ref["velocity"], rtol=1e-9)
+
+
+@pytest.mark.parametrize("degree,extra", [(5, False), (3, False), (3, True)])
+def test_stacked_peaks_are_the_per_piece_peaks_batch(rng, degree, extra):
+    q = smooth_path(rng, 7, 3)
+    ev = PeakEvaluator(q, degree, extra_knots=extra)
+    for bsz in (1, 4, 30):  # the float checks of a few candidates, and numpy's
+        dts = rng.uniform(0.3, 1.5, (bsz, 6))
+        whole, seg = ev.stacked_peaks(dts)
+        batch = ev.peaks_batch(dts)
+        per_piece = ev.peaks_batch(dts, per_segment=True, per_piece=True)
+        for k, key in enumerate(PEAK_KEYS):
+            np.testing.assert_array_equal(whole[k], batch[key])
+        for k, key in enumerate(PEAK_KEYS[2:]):
+            np.testing.assert_array_equal(seg[k], per_piece[key])
+    bad = np.ones((3, 6))
+    bad[2, 1] = -1.0
+    with pytest.raises(SplineError, match=r"batch rows \[2\]"):
+        ev.stacked_peaks(bad)
 
 
 def test_threads_may_share_an_evaluator(rng):

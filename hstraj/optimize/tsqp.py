@@ -34,11 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import OptimizeResult, linprog, minimize
+from scipy.optimize import OptimizeResult, linprog
 
 from hstraj.errors import PlanningError
 from hstraj.optimize import curvature
 from hstraj.optimize.base import Status, StopRun, Tracker
+from hstraj.optimize.slsqp_rows import dense as _dense
 from hstraj.spline.sensitivity import PeakSensitivity
 from hstraj.timing.constraints import (
     AccelerationLimit,
@@ -81,12 +82,6 @@ class TSQPOptions:
 #: Up to this many intervals the subproblem is SLSQP's dense one (cheapest per iteration
 #: there); above, the sparse trust-region linear program (`benchmarks/scale.py` measures both).
 DENSE_MAX_INTERVALS = 10
-# SLSQP's rows: those within this fraction of their segment's tightest ratio (all ratios are
-# on the time-scaling scale, so the fraction does not change when the timing is stretched),
-# re-chosen at most this many times.
-_DENSE_BAND = 0.6
-_DENSE_ROUNDS = 3
-_DENSE_RECHOOSE = 0.99  # a row left out above this fraction of its segment's kept rows
 #: Whether the sparse path adds the equality-QP (Newton) step to the LP step each iteration.
 CURVATURE_STEP = True
 #: Largest step of the linear program, relative to each interval (its trust region).
@@ -243,87 +238,6 @@ def saturate(
         # Damped update (square root): a full step overshoots where neighbours are coupled.
         x = x * np.sqrt(np.where(r > 0, r, 1.0))
     return best if best is not None else x
-
-
-def _dense(
-    tracker: _Tracker, sens: PeakSensitivity | None, start: FloatArray, max_iter: int,
-    ftol: float,
-) -> tuple[Status, str, int]:
-    """SLSQP on the segments' ratios that can bind, forward-difference Jacobians.
-
-    For short paths (and for constraints the analytic Jacobians do not cover): one
-    constraint per segment, joint and limit (`TimingProblem.segment_rows`), and the
-    Jacobian as one batch of m + 1 candidates through the batched evaluator, which at this
-    size costs less than the analytic Jacobian. One row per segment (its tightest ratio)
-    would be fewer, but not smooth where two joints trade that segment's tightest limit:
-    there SLSQP zigzags until its iteration limit (200 iterations, 2600-4000 evaluations on
-    random 6-10 interval paths that the rows solve in under 20 iterations). SLSQP's
-    subproblem grows costly past some 60 rows (0.3 -> 7 ms per iteration from 50 to 100
-    rows), so it is given the rows within `_DENSE_BAND` of their segment's tightest; if a
-    row left out comes near binding its segment at the answer (`_DENSE_RECHOOSE`), the rows
-    are chosen again there and SLSQP goes on.
-    """
-    del sens  # the analytic Jacobian does not pay at this size
-    problem = tracker.problem
-    m = problem.n_vars
-    x = start
-    all_rows, _ = tracker.segment_rows(x[None, :])
-    keep = np.zeros(all_rows.shape[1], dtype=bool)
-    res = None
-    nit = 0
-    for _ in range(_DENSE_ROUNDS):
-        if res is not None:
-            kept_max = _segment_max(np.where(keep, all_rows[0], 0.0), m)
-            if not np.any(~keep & (all_rows[0] > _DENSE_RECHOOSE * kept_max)):
-                break  # no row left out comes near binding its segment
-        keep |= all_rows[0] >= _DENSE_BAND * _segment_max(all_rows[0], m)
-        res = _slsqp_rows(tracker, np.flatnonzero(keep), x, max_iter, ftol)
-        nit += int(res.nit)
-        x = np.clip(np.asarray(res.x, dtype=float), problem.lower, problem.upper)
-        all_rows, _ = tracker.segment_rows(x[None, :])  # the last iterate, every row
-    assert res is not None
-    status = Status.CONVERGED if res.success else Status.MAX_ITER
-    return status, f"SLSQP: {res.message}", nit
-
-
-def _segment_max(rows: FloatArray, m: int) -> FloatArray:
-    """Each row's segment maximum, row by row: rows (R,) are blocks of the m intervals."""
-    return np.tile(rows.reshape(-1, m).max(axis=0), rows.size // m)
-
-
-def _slsqp_rows(
-    tracker: _Tracker, keep: IntArray, start: FloatArray, max_iter: int, ftol: float
-) -> OptimizeResult:
-    """One SLSQP run on the rows ``keep`` of `TimingProblem.segment_rows` (and the excess)."""
-    last: dict[bytes, FloatArray] = {}
-
-    def rows(xs: FloatArray) -> FloatArray:
-        r, excess = tracker.segment_rows(xs)
-        out = np.empty((xs.shape[0], keep.shape[0] + 1))
-        np.subtract(1.0, r[:, keep], out=out[:, :-1])
-        np.negative(excess, out=out[:, -1])
-        return out
-
-    def constraints(x: FloatArray) -> FloatArray:
-        key = x.tobytes()
-        if key not in last:
-            last.clear()
-            last[key] = rows(x[None, :])[0]
-        return last[key]
-
-    def jacobian(x: FloatArray) -> FloatArray:
-        h = 1e-7 * np.maximum(1.0, np.abs(x))
-        g = rows(np.vstack([x, x + np.diag(h)]))
-        last.clear()
-        last[x.tobytes()] = g[0]
-        return np.asarray(((g[1:] - g[0]) / h[:, None]).T)
-
-    return minimize(
-        lambda x: float(np.sum(x)), start, jac=lambda x: np.ones_like(x),
-        bounds=tracker.problem.bounds, method="SLSQP",
-        constraints=[{"type": "ineq", "fun": constraints, "jac": jacobian}],
-        options={"maxiter": max_iter, "ftol": ftol},
-    )
 
 
 def _sparse_lp(

@@ -151,6 +151,27 @@ class PeakEvaluator:
         out, _ = self._run(arr, False, False)
         return Peaks._trusted(out[:, 0, :], self.rest_to_rest)
 
+    def stacked_peaks(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """The arrays of `peaks_batch` with ``per_segment`` and ``per_piece``, without the dict.
+
+        For callers that reduce over all of them at once (`PeakBatch.stacked`), at a cost of
+        a few microseconds less per call than building the `PeakBatch`.
+
+        Args:
+            dt: interval durations (B, n_via - 1) [s], each finite and > 0.
+
+        Returns:
+            The whole-trajectory peaks (5, B, n_joints) in `PEAK_KEYS` order and the
+            per-piece velocity, acceleration and jerk maxima (3, B, K, n_joints) (K pieces,
+            see `pieces`).
+
+        Raises:
+            SplineError: bad dt, or ill-conditioned rows (their indices are in the message).
+        """
+        arr = _check_dt(dt, self._hermite.m, batched=True)
+        whole, per_piece = self._run(arr, True, True)
+        return whole, per_piece
+
     def peaks_batch(
         self, dt: ArrayLike, *, per_segment: bool = False, per_piece: bool = False
     ) -> PeakBatch:

@@ -103,8 +103,8 @@ def _check_dt(dt: ArrayLike, m: int, *, batched: bool) -> FloatArray:
             f"points), got {arr.shape}"
         )
     arr = arr.reshape(-1, m)
-    if arr.shape[0] == 1 and m <= 32 and _intervals_ok(arr[0].tolist()):
-        return arr  # one short candidate: the same checks on floats, without numpy's overhead
+    if arr.size <= 64 and all(_intervals_ok(row) for row in arr.tolist()):
+        return arr  # a few short candidates: the same checks on floats, without numpy's overhead
     # Eq. (6): the knots are the cumulative times. With every interval > 0, they are finite
     # if the last one is.
     times = np.add.accumulate(arr, axis=1)

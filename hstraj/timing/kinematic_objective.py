@@ -78,8 +78,9 @@ class KinematicObjective:
         self._ranges = [(lo.tolist(), hi.tolist(), tol) for lo, hi, tol in ranges]
         # The same stacked, for batches: limits (c, 1, 1, n); ranges (r, 2, 1, n) as
         # (lower, upper) with signs (-1, 1), so that (ends - range) sign is what is over.
-        self._keys = [PEAK_KEYS[row] for row in rows]
-        self._all_three = self._keys == list(PEAK_KEYS[2:])  # the evaluator's (3, B, K, n)
+        # Which of the evaluator's per-piece maxima (3, B, K, n) each limit reads; None when
+        # they are the three in order (the array itself, no copy).
+        self._seg_index = None if rows == [2, 3, 4] else np.array(rows) - 2
         self._limit_stack = np.asarray(limits, dtype=float)[:, None, None, :]
         self._range_stack = np.array([(lo, hi) for lo, hi, _ in ranges], dtype=float)[
             :, :, None, :] if ranges else None
@@ -167,17 +168,11 @@ class KinematicObjective:
         least of ``[q_min - lower, upper - q_max]`` is minus the largest of ``[lower -
         q_min, q_max - upper]`` (IEEE subtraction is antisymmetric, so bit for bit).
         """
-        ev = self.evaluator
-        try:
-            batch = (ev.peaks_batch(d, per_segment=True, per_piece=True) if ev.extra_knots
-                     else ev.peaks_batch(d, per_segment=True))  # as `TimingProblem` asks
+        try:  # `TimingProblem`'s per-piece peaks, as arrays (no `PeakBatch` dict)
+            whole, seg = self.evaluator.stacked_peaks(d)
         except SplineError:
             return None
-        whole, seg = batch.stacked if batch.stacked is not None else (None, None)
-        if whole is None or seg is None or not self._all_three:
-            seg = np.stack([batch[key] for key in self._keys])
-            whole = np.stack((batch["position_min"], batch["position_max"]))
-        ratios = seg / self._limit_stack
+        ratios = (seg if self._seg_index is None else seg[self._seg_index]) / self._limit_stack
         if self._range_stack is None:
             return ratios, np.zeros(d.shape[0])
         # (lower - q_min, q_max - upper) per range, then the largest over both and the joints

@@ -452,7 +452,7 @@ class TimingProblem:
             r, excess = fast
         else:
             r, _, excess = self._assess(d, per_segment=True, raw=False)
-        self._observe_stretch(d, r.max(axis=1), excess)
+        self._observe_stretch(d, r, excess)
         return r, excess
 
     def segment_rows(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
@@ -473,7 +473,7 @@ class TimingProblem:
         d = np.atleast_2d(np.asarray(dt, dtype=float))
         fast = self._single.segment_rows(d) if self._single is not None else None
         if fast is not None:  # built-in kinematic limits: the same numbers, less overhead
-            self._observe_stretch(d, fast[0].max(axis=1, initial=0.0), fast[1])
+            self._observe_stretch(d, fast[0], fast[1])
             return fast
         seg = self.segments(d)
         rows = []
@@ -486,13 +486,14 @@ class TimingProblem:
                 rows.append(self.evaluator.per_interval(c.min_scale(seg)))
         out = np.concatenate(rows, axis=1) if rows else np.zeros((d.shape[0], 0))
         excess = self._excess(seg)
-        self._observe_stretch(d, out.max(axis=1, initial=0.0), excess)
+        self._observe_stretch(d, out, excess)
         return out, excess
 
-    def _observe_stretch(self, d: FloatArray, worst: FloatArray, excess: FloatArray) -> None:
-        """Count a batch whose overall stretch is ``worst`` (B,) and tell the observer."""
+    def _observe_stretch(self, d: FloatArray, ratios: FloatArray, excess: FloatArray) -> None:
+        """Count a batch whose ratios (B, k) stretch it by their maximum; tell the observer."""
         self.evaluations += d.shape[0]
-        if self.observer is not None:
+        if self.observer is not None:  # the maximum only for it (tsqp calls this in its loop)
+            worst = ratios.max(axis=1, initial=0.0)
             if self.rest_to_rest:
                 # Stretching by s* = max_i r_i makes any candidate feasible with its
                 # tightest limit touching (the "scaled" reading, as `evaluate` gives it).
