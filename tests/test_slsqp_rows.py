@@ -82,3 +82,22 @@ def test_no_row_evaluation_is_repeated_at_the_start_or_the_answer(
         for before, now in zip(calls, calls[1:], strict=False):
             if now.shape[0] == 1:
                 assert not np.array_equal(before[0], now[0])
+
+
+def test_trials_evaluated_with_their_differences_change_no_answer(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A trial point's batch with its forward differences (SPECULATE) judges the
+    differences only where SLSQP asks for the Jacobian: the same answer as without, to the
+    bit, on the QH165-like case and on random ones where the line search backtracks."""
+    for _ in range(8):
+        problem = _short_random_problem(rng)
+        with_batch = time_scaled_sqp(TimingProblem(problem.q_via, problem.constraint_list,
+                                                   problem.degree))
+        with monkeypatch.context() as m:
+            m.setattr(slsqp_rows, "SPECULATE", False)
+            plain = time_scaled_sqp(TimingProblem(problem.q_via, problem.constraint_list,
+                                                  problem.degree))
+        np.testing.assert_array_equal(with_batch.x, plain.x)
+        assert (with_batch.fun, with_batch.nit, with_batch.message) == (
+            plain.fun, plain.nit, plain.message)

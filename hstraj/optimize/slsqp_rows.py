@@ -10,7 +10,9 @@ joints trade that segment's tightest limit: there SLSQP zigzags until its iterat
 under 20 iterations). SLSQP's subproblem grows costly past some 60 rows (0.3 -> 7 ms per
 iteration from 50 to 100 rows), so it is given the rows within `_DENSE_BAND` of their
 segment's tightest; if a row left out comes near binding its segment at the answer
-(`_DENSE_RECHOOSE`), the rows are chosen again there and SLSQP goes on.
+(`_DENSE_RECHOOSE`), the rows are chosen again there and SLSQP goes on. A line search's
+first trial point is evaluated in one batch with the points of its forward differences
+(`SPECULATE`), since SLSQP asks for the Jacobian there next when it takes the step.
 
 SLSQP's reverse-communication loop runs here (`_slsqp_loop`) rather than through
 `scipy.optimize.minimize`, whose wrappers (the objective's memoisation and bound clipping,
@@ -45,6 +47,8 @@ Rows = Callable[[FloatArray], FloatArray]
 _DENSE_BAND = 0.6
 _DENSE_ROUNDS = 3
 _DENSE_RECHOOSE = 0.99  # a row left out above this fraction of its segment's kept rows
+#: Whether a trial point is evaluated with its forward differences' points (`_slsqp_rows`).
+SPECULATE = True
 
 #: scipy's exit messages of SLSQP by mode (`scipy.optimize._slsqp_py`).
 _EXIT_MODES = {
@@ -134,6 +138,17 @@ def _slsqp_rows(
     """
     # One entry: SLSQP asks for the constraints and then the Jacobian at the same point.
     last: dict[bytes, tuple[FloatArray, float, FloatArray]] = {}
+    # A trial point is evaluated in one batch with its forward differences' points: SLSQP
+    # asks for the Jacobian next where it accepts the trial (each of the QH165 plan's
+    # steps), and one call of m + 1 candidates costs less than a call of 1 and one of m.
+    # The differences' points are judged for the best point only if the Jacobian is asked
+    # for, so the best point is what SLSQP's own calls give (and the answer with it). Only
+    # a line search's first trial, and only while the last line search took its first: on
+    # paths where SLSQP zigzags the first trials are refused (the batch would be wasted).
+    pending: list[tuple[bytes, FloatArray, FloatArray, FloatArray]] = []
+    first = True  # the next trial is a line search's first (a Jacobian came last)
+    taken = SPECULATE  # the last line search took its first trial
+    first_trial = False  # the last trial was a first
 
     def remember(x: FloatArray, r: FloatArray, excess: float) -> FloatArray:
         out = np.empty(keep.shape[0] + 1)
@@ -143,22 +158,46 @@ def _slsqp_rows(
         last[x.tobytes()] = (r, excess, out)
         return out
 
+    def differences(x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        h = 1e-7 * np.maximum(1.0, np.abs(x))
+        return h, x + np.diag(h)
+
     def constraints(x: FloatArray) -> FloatArray:
-        got = last.get(x.tobytes())
+        nonlocal first, taken, first_trial
+        key = x.tobytes()
+        got = last.get(key)
         if got is not None:
             return got[2]
-        r, excess = tracker.segment_rows(x[None, :])
+        speculate = first and taken
+        if not first and first_trial:  # a second trial: the first was refused
+            taken = False
+        first_trial, first = first, False
+        if not speculate:
+            r, excess = tracker.segment_rows(x[None, :])
+            return remember(x, r[0], float(excess[0]))
+        points = np.concatenate((x[None, :], differences(x)[1]))
+        r, excess = tracker.segment_rows(points, judged=1)
+        pending[:] = [(key, points[1:], r[1:], excess[1:])]
         return remember(x, r[0], float(excess[0]))
 
     def jacobian(x: FloatArray) -> FloatArray:
-        h = 1e-7 * np.maximum(1.0, np.abs(x))
-        r, excess = tracker.segment_rows(np.vstack([x, x + np.diag(h)]))
+        nonlocal first, taken, first_trial
+        key = x.tobytes()
+        if key not in last:  # not met: SLSQP asks where it asked for the constraints
+            constraints(x)
+        taken = taken or (first_trial and SPECULATE)
+        first, first_trial = True, False
+        h, points = differences(x)
+        if pending and pending[0][0] == key:
+            _, points, r, excess = pending[0]
+            tracker.keep_best(points, r, excess)
+        else:
+            r, excess = tracker.segment_rows(points)
+        pending.clear()
         g = np.empty((r.shape[0], keep.shape[0] + 1))
         np.subtract(1.0, r[:, keep], out=g[:, :-1])
         np.negative(excess, out=g[:, -1])
-        last.clear()
-        last[x.tobytes()] = (r[0], float(excess[0]), g[0])
-        return np.asarray(((g[1:] - g[0]) / h[:, None]).T)
+        return np.asarray(((g - last[key][2]) / h[:, None]).T)
 
     remember(start, *at_start)
     lower, upper = tracker.problem.lower, tracker.problem.upper

@@ -128,17 +128,26 @@ class _Tracker(Tracker):
         """Tightest ratio of every segment r (B, m) and the position excess (B,), counted."""
         self.spend(dt.shape[0])
         r, excess = self.problem.segment_ratios(dt)
-        self._keep_best(dt, r, excess)
+        self.keep_best(dt, r, excess)
         return r, excess
 
-    def segment_rows(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Every row's ratio (B, R) (`TimingProblem.segment_rows`) and the excess, counted."""
+    def segment_rows(
+        self, dt: FloatArray, judged: int | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Every row's ratio (B, R) (`TimingProblem.segment_rows`) and the excess, counted.
+
+        Only the first ``judged`` candidates (None: all) are judged for the best point now;
+        the caller judges the others (`keep_best`) if it uses them.
+        """
         self.spend(dt.shape[0])
         rows, excess = self.problem.segment_rows(dt)
-        self._keep_best(dt, rows, excess)
+        if judged is None:
+            self.keep_best(dt, rows, excess)
+        else:
+            self.keep_best(dt[:judged], rows[:judged], excess[:judged])
         return rows, excess
 
-    def _keep_best(self, dt: FloatArray, r: FloatArray, excess: FloatArray) -> None:
+    def keep_best(self, dt: FloatArray, r: FloatArray, excess: FloatArray) -> None:
         """Every evaluated candidate, time-scaled, is a feasible timing: keep the best."""
         # On plain floats (SLSQP's line search evaluates one candidate at a time, a Jacobian
         # a batch of m + 1; either way arrays cost more than floats); the first best row.
