@@ -145,7 +145,7 @@ def _slsqp_rows(
     # for, so the best point is what SLSQP's own calls give (and the answer with it). Only
     # a line search's first trial, and only while the last line search took its first: on
     # paths where SLSQP zigzags the first trials are refused (the batch would be wasted).
-    pending: list[tuple[bytes, FloatArray, FloatArray, FloatArray]] = []
+    pending: list[tuple[bytes, FloatArray, FloatArray, FloatArray, FloatArray]] = []
     first = True  # the next trial is a line search's first (a Jacobian came last)
     taken = SPECULATE  # the last line search took its first trial
     first_trial = False  # the last trial was a first
@@ -175,9 +175,10 @@ def _slsqp_rows(
         if not speculate:
             r, excess = tracker.segment_rows(x[None, :])
             return remember(x, r[0], float(excess[0]))
-        points = np.concatenate((x[None, :], differences(x)[1]))
+        h, shifted = differences(x)
+        points = np.concatenate((x[None, :], shifted))
         r, excess = tracker.segment_rows(points, judged=1)
-        pending[:] = [(key, points[1:], r[1:], excess[1:])]
+        pending[:] = [(key, h, points[1:], r[1:], excess[1:])]
         return remember(x, r[0], float(excess[0]))
 
     def jacobian(x: FloatArray) -> FloatArray:
@@ -187,11 +188,11 @@ def _slsqp_rows(
             constraints(x)
         taken = taken or (first_trial and SPECULATE)
         first, first_trial = True, False
-        h, points = differences(x)
         if pending and pending[0][0] == key:
-            _, points, r, excess = pending[0]
+            _, h, points, r, excess = pending[0]
             tracker.keep_best(points, r, excess)
         else:
+            h, points = differences(x)
             r, excess = tracker.segment_rows(points)
         pending.clear()
         g = np.empty((r.shape[0], keep.shape[0] + 1))

@@ -79,12 +79,12 @@ def _intervals_ok(dt: list[float]) -> bool:
 
     The knot sums and differences round as numpy's (IEEE doubles, added left to right).
     """
-    if not all(d > 0.0 for d in dt):  # False for NaN too
-        return False
     time = dt[0]
+    if not time > 0.0:  # False for NaN too
+        return False
     for d in dt[1:]:
         later = time + d
-        if not abs((later - time) - d) <= _KNOT_RTOL * d:
+        if not (d > 0.0 and abs((later - time) - d) <= _KNOT_RTOL * d):
             return False
         time = later
     return time < math.inf
