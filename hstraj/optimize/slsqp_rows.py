@@ -275,7 +275,7 @@ def _direct_ok() -> bool:
 
     The probes: three variables under two smooth rows, once with a line search that
     backtracks and once ending on a bound; any difference in x, nit or the message, or an
-    error of the private step, keeps `minimize`.
+    error of the private step, keeps `minimize`. They cost about 3 ms, once per process.
     """
     if not _DIRECT:
         def rows(x: FloatArray) -> FloatArray:
