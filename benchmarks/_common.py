@@ -20,6 +20,7 @@ import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -415,3 +416,12 @@ def write_results(data: dict[str, Any], markdown: str, out: Path, stem: str, qui
     write_text(out / f"{stem}.md", markdown)
     if not quiet:
         print(markdown)
+
+
+def export_revision(rev: str, into: Path) -> Path:
+    """Export the files of a git revision of this repository into ``into`` (no .git)."""
+    root = Path(__file__).resolve().parents[1]
+    archive = subprocess.run(["git", "-C", str(root), "archive", rev], check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into

@@ -25,17 +25,18 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _common import fmt, machine_info, markdown_table, median, positive_int, ratio, write_results
+from _common import (
+    export_revision,
+    fmt,
+    machine_info,
+    markdown_table,
+    median,
+    positive_int,
+    ratio,
+    write_results,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def export_revision(rev: str, into: Path) -> Path:
-    """Export the files of a git revision into ``into`` (no .git, no build)."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
-    return into
 
 
 def run_demo(tree: Path, extra: list[str]) -> dict[str, float]:

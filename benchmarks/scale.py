@@ -6,9 +6,10 @@ quintic (rest to rest) and the paper's clamped cubic; the 20..200 paths are the 
 independent reference (``results/long_path_reference.json``). Side by side, in one run:
 
 - ``tsqp``: hstraj's default (`hstraj.optimize.tsqp.time_scaled_sqp`, this tree);
-- ``tsqp_slp``: the same without its Newton step (``tsqp.CURVATURE_STEP = False``: the
-  trust-region sequential LP alone, which converges linearly where intervals touch no
-  limit), with the peers' time limit;
+- ``tsqp_previous``: tsqp at git revision ``--previous`` (default 4174d4c, the last before
+  the sparse SQP: a trust-region sequential LP plus a Newton step of the equality QP on its
+  active rows), exported with ``git archive`` and run in a child process
+  (``_previous_tsqp.py``), with tsqp's time limit;
 - ``tsqp_before``: tsqp as it was before issue 15 (dense SLSQP, forward-difference Jacobians
   of m + 1 candidates, the cache fixed), copied below (`_before_tsqp`);
 - ``slsqp_segments``: plain scipy SLSQP on the per-segment ratios (hstraj's evaluator), with
@@ -34,7 +35,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -47,7 +51,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _common as C  # noqa: E402
 from reference_long_paths import FORMS, LIMITS_DEG, SEED, random_walk  # noqa: E402
 
-import hstraj.optimize.tsqp as tsqp  # noqa: E402
 from hstraj.optimize.tsqp import saturate, time_scaled_sqp  # noqa: E402
 from hstraj.planner import plan_joints  # noqa: E402
 from hstraj.timing.limits import Limits  # noqa: E402
@@ -171,26 +174,25 @@ def _run(method: str, q: np.ndarray, spline: str, limits: Limits, args: argparse
     else:
         problem = TimingProblem(q, limits, degree)
         t0 = time.perf_counter()
-        if method in ("tsqp", "tsqp_slp"):
-            deadline = t0 + (args.tsqp_time_limit if method == "tsqp" else args.time_limit)
+        if method == "tsqp":
+            deadline = t0 + args.tsqp_time_limit
 
             def stop_tsqp(_: Any) -> None:
                 if time.perf_counter() > deadline:
                     raise StopIteration
 
-            tsqp.CURVATURE_STEP = method == "tsqp"
-            try:
-                opt = time_scaled_sqp(problem, max_evals=args.max_evals, callback=stop_tsqp)
-            finally:
-                tsqp.CURVATURE_STEP = True
+            opt = time_scaled_sqp(problem, max_evals=args.max_evals, callback=stop_tsqp)
             nfev = int(opt.nfev)  # candidates and Jacobians
+        elif method == "tsqp_previous":
+            opt = _previous(q, degree, limits, args)
+            nfev = int(opt.nfev)
         elif method == "tsqp_before":
             opt = _before_tsqp(problem, args.max_evals, args.time_limit)
             nfev = int(opt.nfev)
         else:
             opt = _slsqp_segments(problem, args.max_evals, args.time_limit)
             nfev = int(opt.nfev)
-        wall = time.perf_counter() - t0
+        wall = opt.wall_time if method == "tsqp_previous" else time.perf_counter() - t0
         dt, msg = opt.x, str(opt.message)
     check = C.exact_check(q, dt, degree, limits) if dt is not None else {"feasible": False}
     return {
@@ -199,6 +201,22 @@ def _run(method: str, q: np.ndarray, spline: str, limits: Limits, args: argparse
         "time_limited": "time limit" in msg.lower() or "callback" in msg.lower(),
         "message": msg,
     }
+
+
+def _previous(q: np.ndarray, degree: int, limits: Limits, args: argparse.Namespace
+              ) -> OptimizeResult:
+    """tsqp of the exported revision (``args.previous_tree``), in a child process."""
+    job = {"q": q.tolist(), "degree": degree, "max_evals": args.max_evals,
+           "time_limit": args.tsqp_time_limit,
+           "limits": [np.asarray(v).tolist() for v in (limits.velocity, limits.acceleration,
+                                                       limits.jerk)]}
+    env = dict(os.environ, PYTHONPATH=str(args.previous_tree))
+    proc = subprocess.run([sys.executable, str(Path(__file__).with_name("_previous_tsqp.py"))],
+                          input=json.dumps(job), capture_output=True, text=True, env=env,
+                          check=True, cwd=args.previous_tree)
+    out = json.loads(proc.stdout)
+    return OptimizeResult(x=np.asarray(out["x"]), nfev=out["nfev"], message=out["message"],
+                          wall_time=out["wall_time"])
 
 
 def _plot(data: dict[str, Any], path: Path) -> None:
@@ -250,7 +268,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default=",".join(map(str, SIZES)))
     ap.add_argument("--degrees", default="quintic,cubic_clamped")
-    ap.add_argument("--methods", default="tsqp,tsqp_slp,tsqp_before,slsqp_segments")
+    ap.add_argument("--methods", default="tsqp,tsqp_previous,tsqp_before,slsqp_segments")
+    ap.add_argument("--previous", default="4174d4c",
+                    help="git revision whose tsqp runs as 'tsqp_previous'")
     ap.add_argument("--paper-sizes", default="20,50", help="sizes at which sqp and nhs run")
     ap.add_argument("--time-limit", type=float, default=20.0, help="per run of the peers [s]")
     ap.add_argument("--tsqp-time-limit", type=float, default=120.0, help="per tsqp run [s]")
@@ -270,6 +290,19 @@ def main() -> None:
         "time_limit": args.time_limit, "max_evals": args.max_evals, "forms": forms,
         "methods": methods + ["sqp", "nhs"], "runs": [],
     }
+    with tempfile.TemporaryDirectory(prefix="scale-previous-") as tmp:
+        if "tsqp_previous" in methods:
+            args.previous_tree = C.export_revision(args.previous, Path(tmp))
+            data["previous"] = args.previous
+        _sizes(args, data, limits, ref_t, paper, forms, methods)
+    C.write_results(data, _markdown(data), args.out, "scale", quiet=True)
+    _plot(data, args.plot)
+
+
+def _sizes(args: argparse.Namespace, data: dict[str, Any], limits: Limits,
+           ref_t: dict[tuple[int, str], float], paper: set[int], forms: list[str],
+           methods: list[str]) -> None:
+    """Every size and form: each method, side by side, with its gap."""
     for n_via in map(int, args.sizes.split(",")):
         q = random_walk(n_via, SEED + n_via)
         for form in forms:
@@ -292,8 +325,6 @@ def main() -> None:
                           f"gap {r['gap'] if r['gap'] is not None else math.nan:+.2e} "
                           f"{r['message']}", flush=True)
             data["runs"].extend(runs)
-    C.write_results(data, _markdown(data), args.out, "scale", quiet=True)
-    _plot(data, args.plot)
 
 
 if __name__ == "__main__":

@@ -204,8 +204,8 @@ def test_bench_plan_smoke(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     "script,args",
     [
-        ("scale.py", ["--sizes", "6", "--degrees", "quintic", "--paper-sizes", "",
-                      "--time-limit", "5"]),
+        ("scale.py", ["--sizes", "6,14", "--degrees", "quintic", "--paper-sizes", "",
+                      "--time-limit", "5", "--previous", "HEAD"]),
         ("long_path_sweep.py", ["--paths", "3", "--max-via", "12", "--max-evals", "60"]),
         ("reference_long_paths.py", ["--sizes", "4", "--forms", "cubic_clamped"]),
     ],
@@ -224,7 +224,7 @@ def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> 
     assert len(written) == 1
     data = json.loads(written[0].read_text())
     if script == "scale.py":
-        assert {r["method"] for r in data["runs"]} == {"tsqp", "tsqp_slp", "tsqp_before",
+        assert {r["method"] for r in data["runs"]} == {"tsqp", "tsqp_previous", "tsqp_before",
                                                        "slsqp_segments"}
         assert all(r["feasible"] for r in data["runs"]) and (tmp_path / "scale.png").is_file()
     elif script == "long_path_sweep.py":
