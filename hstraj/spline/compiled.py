@@ -22,10 +22,11 @@ import math
 from typing import Any
 
 import numpy as np
+from numba import types
 from numpy.typing import NDArray
 
 from hstraj.errors import SplineError
-from hstraj.spline.endknots import _endknot_solve
+from hstraj.spline.endknots import _endknot_solve, _pieces_into
 from hstraj.spline.hermite import (
     _PIVOT_LIMIT,
     _bad_rows_message,
@@ -136,32 +137,39 @@ def run_cubic(
     kind: int, q: FloatArray, ends: FloatArray, zero_ends: bool, dt: FloatArray,
     cp: FloatArray, keep: bool, lo: FloatArray, hi: FloatArray, use_ends: bool,
     want_peaks: bool, out: FloatArray, seg: FloatArray, per_segment: bool, status: IntArray,
-    estimate: FloatArray,
+    estimate: FloatArray, h: FloatArray, diag: FloatArray | None, work: FloatArray | None,
 ) -> int:
     """`run_quintic` for cubics: kind 1 the paper's cubic, 2 the end-knot cubic, 0 given.
 
-    The end-knot cubic has m + 2 pieces: cp (4, n, B or 1, m + 2), seg (3, B, m + 2, n).
+    Kind 3 writes the end-knot cubic's pieces into h and nothing else. The end-knot cubic
+    has m + 2 pieces: cp (4, n, B or 1, m + 2), seg (3, B, m + 2, n). Three arguments more
+    than `run_quintic`'s: h, the pieces (B, K) [s] (dt itself for kinds 0 and 1, written
+    for kinds 2 and 3); diag, the paper cubic's scratch (2, max(m - 1, 1)), and work, the
+    end-knot cubic's (5, 2 (K + 1)), one of them None. numba leaves out the branches under
+    ``if x is not None`` where x is None, so the version for the paper's cubic (work None)
+    and the one for the end-knot cubic (diag None) each compile their own solve only (the
+    other's costs 0.5 to 1 s of compilation); given coefficients (kind 0) run on either.
     """
     bsz, m = dt.shape
     n = cp.shape[1]
     kk = cp.shape[3]
-    diag = np.empty((2, max(m - 1, 1)))
-    rhs = np.empty((max(m - 1, 1), n))
-    scratch = np.empty((5, 2 * (kk + 1)))
-    h = np.empty(kk)
+    if diag is not None:
+        rhs = np.empty((diag.shape[1], n))
     flags = 0
     for b in range(bsz):
         cb = b if keep else 0
         status[b] = 0
         estimate[b] = 1.0
+        hb = h[b]
         info = 0
-        if kind == 2:
-            info = _endknot_solve(q, ends, dt[b], h, scratch, cp, cb)
-        else:
-            for i in range(m):  # (a loop: slice assignment costs numba seconds to compile)
-                h[i] = dt[b, i]
-            if kind == 1:
-                info = _cubic_solve(q, ends, zero_ends, h, diag, rhs, cp, cb)
+        if work is not None:
+            if kind == 3:
+                _pieces_into(dt[b], hb)
+                continue
+            if kind == 2:
+                info = _endknot_solve(q, ends, dt[b], hb, work, cp, cb)
+        if diag is not None and kind == 1:
+            info = _cubic_solve(q, ends, zero_ends, hb, diag, rhs, cp, cb)
         if info != 0:
             status[b] = info
             flags |= SOLVE_FAILED
@@ -174,7 +182,7 @@ def run_cubic(
             vmax = amax = jmax = 0.0
             for i in range(kk):
                 slo, shi, v, a, jk = _cubic_segment(cp, jj, cb, i, use_ends)
-                g = 1.0 / h[i]
+                g = 1.0 / hb[i]
                 g2 = g * g
                 v *= g
                 a *= g2
@@ -246,14 +254,38 @@ def run(
     status = np.empty(bsz, dtype=np.int64)
     estimate = np.empty(bsz)
     lo, hi = ends if ends else (_NO_ENDS, _NO_ENDS)
-    entry = run_quintic if solver.degree == 5 else run_cubic
-    flags = entry(
-        solver.kind if kind is None else kind, solver.q, solver.ends, solver.zero_ends,
-        _plain(dt), cp, keep, lo, hi, bool(ends), want_peaks, out, seg, per_segment, status,
-        estimate,
-    )
+    kind = solver.kind if kind is None else kind
+    arr = _plain(dt)
+    args = (kind, solver.q, solver.ends, solver.zero_ends, arr, cp, keep, lo, hi, bool(ends),
+            want_peaks, out, seg, per_segment, status, estimate)
+    if solver.degree == 5:
+        flags = run_quintic(*args)
+    else:
+        flags = run_cubic(*args, *_cubic_args(kind, arr, cp.shape[3]))
     if flags:
         raise_for(flags, solver.degree, dt.shape[1], status, estimate, batched)
+
+
+def _cubic_args(kind: int, dt: FloatArray, pieces: int) -> tuple[Any, ...]:
+    """The arguments h, diag and work of `run_cubic` for a solve kind and dt (B, m) [s]."""
+    if kind == 1:
+        return dt, np.empty((2, max(dt.shape[1] - 1, 1))), None
+    if kind == 0:
+        return (dt, *_given_scratch())
+    return np.empty((dt.shape[0], pieces)), None, np.empty((5, 2 * (pieces + 1)))
+
+
+def _given_scratch() -> tuple[FloatArray | None, FloatArray | None]:
+    """The diag and work of given cubic coefficients: the version of `run_cubic` we have.
+
+    Kind 0 runs no solve, so either version does; taking the one already compiled (or
+    loaded from the cache) means that a plan with the paper's cubic, whose final check
+    peaks the built trajectory's coefficients, does not compile the end-knot version too.
+    The end-knot version (the default cubic's) otherwise.
+    """
+    versions: Any = run_cubic  # the numba dispatcher (typed as the Python function)
+    paper = [isinstance(sig[-2], types.Array) for sig in versions.signatures]
+    return (_NO_DIAG, None) if paper and all(paper) else (None, _NO_WORK)
 
 
 def _plain(arr: FloatArray) -> FloatArray:
@@ -269,6 +301,8 @@ _NO_ENDS = np.zeros((1, 1))
 _NO_Q = np.zeros((1, 1))  # no via points: coefficients given
 _NO_PEAKS = np.empty((5, 1, 1))
 _NO_SEGMENTS = np.empty((3, 1, 1, 1))
+_NO_DIAG = np.empty((2, 1))
+_NO_WORK = np.empty((5, 1))
 
 
 def solve_coefficients(solver: Any, dt: FloatArray, batched: bool) -> FloatArray:
@@ -300,7 +334,26 @@ def peaks_of_coefficients(
     status = np.empty(bsz, dtype=np.int64)
     estimate = np.empty(bsz)
     lo, hi = ends if ends else (_NO_ENDS, _NO_ENDS)
-    entry = run_quintic if k == 6 else run_cubic
-    entry(0, _NO_Q, _NO_Q, True, _plain(h), _plain(cp), True, lo, hi, bool(ends), True, out, seg,
-          per_segment, status, estimate)
+    arr, ccp = _plain(h), _plain(cp)
+    args = (0, _NO_Q, _NO_Q, True, arr, ccp, True, lo, hi, bool(ends), True, out, seg, per_segment,
+            status, estimate)
+    if k == 6:
+        run_quintic(*args)
+    else:
+        run_cubic(*args, *_cubic_args(0, arr, kk))
     return out, seg
+
+
+def end_knot_pieces(dt: FloatArray) -> FloatArray:
+    """Piece durations (B, m + 2) [s] of the end-knot cubic for intervals dt (B, m) [s].
+
+    `run_cubic`'s kind 3 (`hstraj.spline.endknots._pieces_into` on each row): the same
+    compiled code as the solve's, and no compiled function of its own to compile.
+    """
+    arr = _plain(dt)
+    bsz, m = arr.shape
+    h = np.empty((bsz, m + 2))
+    run_cubic(3, _NO_Q, _NO_Q, True, arr, np.empty((4, 1, 1, m + 2)), False, _NO_ENDS, _NO_ENDS,
+              False, False, _NO_PEAKS, _NO_SEGMENTS, False, np.empty(bsz, dtype=np.int64),
+              np.empty(bsz), h, None, np.empty((5, 2 * (m + 3))))
+    return h

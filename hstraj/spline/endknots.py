@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from hstraj.spline.jit import helper, njit
+from hstraj.spline.jit import helper
 
 FloatArray = NDArray[np.float64]
 
@@ -59,12 +59,6 @@ def _pieces_into(dt: FloatArray, h: FloatArray) -> None:
     h[m + 1] = total - before
 
 
-@njit
-def _pieces_batch(dt: FloatArray, h: FloatArray) -> None:
-    for b in range(dt.shape[0]):
-        _pieces_into(dt[b], h[b])
-
-
 def piece_intervals(dt: FloatArray) -> FloatArray:
     """Durations (B, m + 2) [s] of the pieces for via intervals dt (B, m).
 
@@ -73,10 +67,9 @@ def piece_intervals(dt: FloatArray) -> FloatArray:
     times exactly as ``numpy.cumsum(dt)`` does, the end time included. Non-finite intervals
     give non-finite pieces (the caller refuses them).
     """
-    arr = np.ascontiguousarray(dt, dtype=float)
-    h = np.empty((arr.shape[0], arr.shape[1] + 2))
-    _pieces_batch(arr, h)
-    return h
+    from hstraj.spline.compiled import end_knot_pieces
+
+    return end_knot_pieces(dt)
 
 
 @helper

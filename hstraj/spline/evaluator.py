@@ -72,7 +72,6 @@ class PeakEvaluator:
             np.ascontiguousarray(np.max(self.q_via, axis=0)[:, None]),
         )
         self._scratch_shape = (self.degree + 1, n, 1, self._pieces)  # one candidate's coefficients
-        self._entry = compiled.run_quintic if self.degree == 5 else compiled.run_cubic
 
     @property
     def n_intervals(self) -> int:
@@ -122,17 +121,11 @@ class PeakEvaluator:
         One call of the compiled entry point (it releases the GIL: every call has its own
         scratch arrays, so that threads may share an evaluator).
         """
-        bsz, n, h = arr.shape[0], self._hermite.n, self._hermite
+        bsz, n = arr.shape[0], self._hermite.n
         out = np.empty((5, bsz, n))
         seg = np.empty((3, bsz, self._pieces, n)) if per_segment else compiled._NO_SEGMENTS
-        status, estimate = np.empty(bsz, dtype=np.int64), np.empty(bsz)
-        flags = self._entry(
-            h.kind, h.q, h.ends, h.zero_ends, compiled._plain(arr),
-            np.empty(self._scratch_shape), False,
-            self._ends[0], self._ends[1], True, True, out, seg, per_segment, status, estimate,
-        )
-        if flags:
-            compiled.raise_for(flags, self.degree, h.m, status, estimate, batched)
+        compiled.run(self._hermite, arr, np.empty(self._scratch_shape), keep=False,
+                     ends=self._ends, out=out, seg=seg, per_segment=per_segment, batched=batched)
         return out, seg
 
     def peaks(self, dt: ArrayLike) -> Peaks:
