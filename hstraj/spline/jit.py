@@ -63,7 +63,31 @@ if "numba" in sys.modules:  # imported before hstraj: its configuration is read 
         _config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
 import numba  # noqa: E402  (after the cache folder is set)
+import numba.core.compiler  # noqa: E402
 import numba.extending  # noqa: E402
+
+
+class _ScalarCompiler(numba.core.compiler.Compiler):
+    """numba's compiler, with LLVM's loop vectorizer off while it compiles an hstraj kernel.
+
+    The kernels loop over a few joints, segments or knots with branches and recurrences
+    inside, which the vectorizer does not speed up (batches of 64 QH165 and 200-via-point
+    candidates ran as fast without it, both degrees), but it cost about 0.4 s of the first
+    compilation (3.6 -> 3.2 s CPU quintic, 3.1 -> 2.8 s cubic, interleaved fresh processes).
+    numba reads ``config.LOOP_VECTORIZE`` whenever it builds LLVM's passes and compiles
+    under its global lock, so setting it for this compilation (the kernel's helpers, and
+    numba's own overloads it needs, are compiled inside it) leaves every other one alone.
+    """
+
+    def compile_extra(self, func: Any) -> Any:
+        """Compile ``func`` as numba does, without loop vectorization."""
+        config: Any = numba.config  # (its settings are set at run time: untyped)
+        saved = config.LOOP_VECTORIZE
+        config.LOOP_VECTORIZE = 0
+        try:
+            return super().compile_extra(func)
+        finally:
+            config.LOOP_VECTORIZE = saved
 
 
 def njit(func: F) -> F:
@@ -73,8 +97,11 @@ def njit(func: F) -> F:
     rely on it: roots that do not exist go to NaN and are clipped away) instead of raising.
     No fast-math, so NaN and inf keep IEEE semantics and results match the reference
     arithmetic. The kernels take float64 C-contiguous arrays only, so each compiles once.
+    LLVM's loop vectorizer is off for them (`_ScalarCompiler`).
     """
-    compiled: Any = numba.njit(cache=True, error_model="numpy", nogil=True)(func)
+    compiled: Any = numba.njit(
+        cache=True, error_model="numpy", nogil=True, pipeline_class=_ScalarCompiler
+    )(func)
     return cast(F, compiled)
 
 
