@@ -165,12 +165,11 @@ def run_cubic(
         estimate[b] = 1.0
         hb = h[b]
         info = 0
-        if work is not None:
+        if work is not None and kind >= 2:
+            _pieces_into(dt[b], hb)
             if kind == 3:
-                _pieces_into(dt[b], hb)
                 continue
-            if kind == 2:
-                info = _endknot_solve(q, ends, dt[b], hb, work, cp, cb)
+            info = _endknot_solve(q, ends, hb, work, cp, cb)
         if diag is not None and kind == 1:
             info = _cubic_solve(q, ends, zero_ends, hb, diag, rhs, cp, cb)
         if info != 0:

@@ -74,16 +74,15 @@ def piece_intervals(dt: FloatArray) -> FloatArray:
 
 @helper
 def _endknot_solve(
-    q: FloatArray, ends: FloatArray, dt: FloatArray, h: FloatArray, work: FloatArray,
-    cp: FloatArray, cb: int,
+    q: FloatArray, ends: FloatArray, h: FloatArray, work: FloatArray, cp: FloatArray, cb: int,
 ) -> int:
-    """Piece coefficients of the end-knot cubic for intervals dt (m,), into cp[:, :, cb, :].
+    """Piece coefficients of the end-knot cubic for pieces h, into cp[:, :, cb, :].
 
     Args:
         q: via points, joint-major (n, m + 1) [rad].
         ends: v0, a0, v1, a1 per joint (4, n).
-        dt: the candidate's intervals (m,) [s].
-        h: output, its piece durations (K,), K = m + 2 [s].
+        h: the candidate's piece durations (K,), K = m + 2 [s] (`_pieces_into`: the caller
+            computes them, so that numba compiles one call of it).
         work: scratch (5, 2 (K + 1)).
         cp: output coefficients (4, n, B, K).
         cb: the candidate's column of cp.
@@ -94,9 +93,8 @@ def _endknot_solve(
     The system is strictly diagonally dominant, so elimination without pivoting is stable
     (LAPACK's ``dgtsv`` would not pivot either).
     """
-    n, m = q.shape[0], dt.shape[0]
+    n, m = q.shape[0], q.shape[1] - 1
     kk = m + 2
-    _pieces_into(dt, h)
     # work rows: 0 s (y_e = base_e + s_e w_e at the extra knots), 1 diag, 2 lower, 3 upper
     # (rows k = 1..K-1 of the system in w_1..w_(K-1)), 4 the knot positions y_0..y_K of the
     # joint at hand, then its accelerations w_0..w_K (from column K + 1).
