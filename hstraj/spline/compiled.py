@@ -50,7 +50,7 @@ def run_quintic(
     kind: int, q: FloatArray, ends: FloatArray, zero_ends: bool, dt: FloatArray,
     cp: FloatArray, keep: bool, lo: FloatArray, hi: FloatArray, use_ends: bool,
     want_peaks: bool, out: FloatArray, seg: FloatArray, per_segment: bool, status: IntArray,
-    estimate: FloatArray, band: FloatArray, rhs: FloatArray, work: FloatArray,
+    estimate: FloatArray,
 ) -> int:
     """Solve (``kind`` 1; 0: cp is given) and peaks of a batch of quintic candidates.
 
@@ -72,18 +72,15 @@ def run_quintic(
         per_segment: fill seg.
         status: per candidate: 0, a solve's info (> 0) or -1 (peaks not finite).
         estimate: per candidate, the condition estimate of its system.
-        band: scratch of the solve (12, m) (see `hstraj.spline.hermite._quintic_solve`).
-        rhs: scratch of the solve (2 max(m - 1, 1), n).
-        work: scratch of the peaks (_WORK,) (`hstraj.spline.kernels._quintic_segment`).
-
-    The scratch comes from the caller: numpy's allocation compiled into the kernel cost
-    numba about 0.2 s to compile.
 
     Returns:
         The bits SOLVE_FAILED, ILL_CONDITIONED, NOT_FINITE of what happened in the batch.
     """
     bsz, m = dt.shape
     n = cp.shape[1]
+    band = np.empty((12, m))
+    rhs = np.empty((2 * max(m - 1, 1), n))
+    work = np.empty(_WORK)
     flags = 0
     for b in range(bsz):
         cb = b if keep else 0
@@ -261,19 +258,11 @@ def run(
     args = (kind, solver.q, solver.ends, solver.zero_ends, arr, cp, keep, lo, hi, bool(ends),
             want_peaks, out, seg, per_segment, status, estimate)
     if solver.degree == 5:
-        flags = run_quintic(*args, *_quintic_args(kind, arr, solver.n))
+        flags = run_quintic(*args)
     else:
         flags = run_cubic(*args, *_cubic_args(kind, arr, cp.shape[3]))
     if flags:
         raise_for(flags, solver.degree, dt.shape[1], status, estimate, batched)
-
-
-def _quintic_args(kind: int, dt: FloatArray, n: int) -> tuple[FloatArray, ...]:
-    """The scratch band, rhs and work of `run_quintic` for a solve kind and dt (B, m) [s]."""
-    if kind == 0:
-        return _NO_DIAG, _NO_DIAG, np.empty(_WORK)
-    m = dt.shape[1]
-    return np.empty((12, m)), np.empty((2 * max(m - 1, 1), n)), np.empty(_WORK)
 
 
 def _cubic_args(kind: int, dt: FloatArray, pieces: int) -> tuple[Any, ...]:
@@ -348,7 +337,7 @@ def peaks_of_coefficients(
     args = (0, _NO_Q, _NO_Q, True, arr, ccp, True, lo, hi, bool(ends), True, out, seg, per_segment,
             status, estimate)
     if k == 6:
-        run_quintic(*args, *_quintic_args(0, arr, n))
+        run_quintic(*args)
     else:
         run_cubic(*args, *_cubic_args(0, arr, kk))
     return out, seg

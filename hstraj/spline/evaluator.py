@@ -121,11 +121,20 @@ class PeakEvaluator:
         One call of the compiled entry point (it releases the GIL: every call has its own
         scratch arrays, so that threads may share an evaluator).
         """
-        bsz, n = arr.shape[0], self._hermite.n
+        bsz, n, h = arr.shape[0], self._hermite.n, self._hermite
         out = np.empty((5, bsz, n))
         seg = np.empty((3, bsz, self._pieces, n)) if per_segment else compiled._NO_SEGMENTS
-        compiled.run(self._hermite, arr, np.empty(self._scratch_shape), keep=False,
-                     ends=self._ends, out=out, seg=seg, per_segment=per_segment, batched=batched)
+        status, estimate = np.empty(bsz, dtype=np.int64), np.empty(bsz)
+        arr = compiled._plain(arr)
+        args = (h.kind, h.q, h.ends, h.zero_ends, arr, np.empty(self._scratch_shape), False,
+                self._ends[0], self._ends[1], True, True, out, seg, per_segment, status,
+                estimate)
+        if self.degree == 5:
+            flags = compiled.run_quintic(*args)
+        else:
+            flags = compiled.run_cubic(*args, *compiled._cubic_args(h.kind, arr, self._pieces))
+        if flags:
+            compiled.raise_for(flags, self.degree, h.m, status, estimate, batched)
         return out, seg
 
     def peaks(self, dt: ArrayLike) -> Peaks:
