@@ -8,7 +8,10 @@ spline=...)`` once and reports the wall and CPU time of ``import hstraj`` and of
   plan needs are compiled (the first plan ever on a machine, or after an upgrade);
 - ``warm``: the same folder again, so the kernels load from the cache (every later process);
 - ``--baseline-root DIR``: the same plan from another checkout (e.g. a ``git worktree`` of
-  the commit before the compiled kernel), for "today's" first plan.
+  the commit before the compiled kernel), for "today's" first plan;
+- ``--compare-root DIR``: ``cold`` and ``warm`` again with another checkout's code (e.g. the
+  commit before a change to the kernels), interleaved with this one's, for its compilation
+  side by side.
 
 The machine is shared: runs are interleaved (cold, warm, baseline, cold, ...) and CPU times,
 less sensitive to other processes than wall times, are reported beside them; the figures are
@@ -78,7 +81,8 @@ def markdown(record: dict[str, Any]) -> str:
         f"`hstraj.plan(hstraj.bundled_case_path(), spline=...)` in a new interpreter; medians of "
         f"{record['repeats']} interleaved runs on a shared machine ({record['machine']}). "
         "cold: empty numba cache (kernels compiled); warm: cache hit; baseline: "
-        f"{record.get('baseline', 'not measured')}.",
+        f"{record.get('baseline', 'not measured')}; (compare): "
+        f"{record.get('compare', 'not measured')}.",
         "",
         "| spline | run | import hstraj: wall / CPU [s] | first plan: wall / CPU [s] | "
         "optimizer [s] | T [s] |",
@@ -95,6 +99,11 @@ def markdown(record: dict[str, Any]) -> str:
         f"{spline} {m['cold']['plan_cpu'] - m['warm']['plan_cpu']:.2f} s CPU "
         f"({m['cold']['plan_wall'] - m['warm']['plan_wall']:.2f} s wall)"
         for spline, m in record["results"].items()) + "."]
+    if "compare" in record:
+        lines += ["", f"The same for the compared checkout ({record['compare']}): " + ", ".join(
+            f"{spline} {m['cold (compare)']['plan_cpu'] - m['warm (compare)']['plan_cpu']:.2f} s "
+            f"CPU ({m['cold (compare)']['plan_wall'] - m['warm (compare)']['plan_wall']:.2f} s "
+            "wall)" for spline, m in record["results"].items()) + "."]
     return "\n".join(lines) + "\n"
 
 
@@ -104,6 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--baseline-root", type=Path, default=None,
                         help="another checkout to time the same first plan with")
+    parser.add_argument("--compare-root", type=Path, default=None,
+                        help="another checkout to time cold and warm beside this one")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = parser.parse_args(argv)
     record: dict[str, Any] = {
@@ -115,15 +126,25 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.baseline_root is not None:
         record["baseline"] = str(args.baseline_root.resolve())
+    if args.compare_root is not None:
+        commit = subprocess.run(["git", "-C", str(args.compare_root), "rev-parse", "--short",
+                                 "HEAD"], capture_output=True, text=True, check=False).stdout
+        record["compare"] = f"{args.compare_root.resolve()} (commit {commit.strip() or '?'})"
     with tempfile.TemporaryDirectory() as tmp:
         for spline in args.splines:
             runs: dict[str, list[dict[str, Any]]] = {"cold": [], "warm": []}
             if args.baseline_root is not None:
                 runs["baseline"] = []
+            if args.compare_root is not None:
+                runs["cold (compare)"], runs["warm (compare)"] = [], []
             for rep in range(args.repeats):
                 cache = Path(tmp) / f"{spline}-{rep}"
                 runs["cold"].append(probe(ROOT, spline, cache))
                 runs["warm"].append(probe(ROOT, spline, cache))
+                if args.compare_root is not None:
+                    other = Path(tmp) / f"{spline}-{rep}-compare"
+                    runs["cold (compare)"].append(probe(args.compare_root, spline, other))
+                    runs["warm (compare)"].append(probe(args.compare_root, spline, other))
                 if args.baseline_root is not None:
                     runs["baseline"].append(probe(args.baseline_root, spline, None))
                 print(spline, rep, {k: round(v[-1]["plan_wall"], 2) for k, v in runs.items()},

@@ -5,8 +5,9 @@ batch in compiled code: it solves the candidate's spline (`hstraj.spline.hermite
 `hstraj.spline.endknots`), or reads given coefficients, then runs the peak kernels
 (`hstraj.spline.kernels`) on every joint and segment and writes the peaks into arrays the
 caller allocated. Two entry points rather than one per use keep the first run's compilation
-short (each compiles once, for float64 C-contiguous arrays; the default quintic plan
-compiles `run_quintic` alone), and every caller — the optimizers' `PeakEvaluator`, the
+short (each compiles for float64 C-contiguous arrays; the default quintic plan compiles
+`run_quintic` alone, a cubic plan one version of `run_cubic`, with its own cubic's solve
+only), and every caller — the optimizers' `PeakEvaluator`, the
 coefficients of a built trajectory, peaks of given coefficients — shares the same machine
 code, so their numbers agree bit for bit.
 
