@@ -62,32 +62,55 @@ if "numba" in sys.modules:  # imported before hstraj: its configuration is read 
     if not _config.CACHE_DIR:
         _config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
+import llvmlite.binding  # noqa: E402
 import numba  # noqa: E402  (after the cache folder is set)
+import numba.core.codegen  # noqa: E402
 import numba.core.compiler  # noqa: E402
 import numba.extending  # noqa: E402
 
 
+def _scalar_pass_builder(
+    tm: Any, opt: int = 2, loop_vectorize: bool = False, slp_vectorize: bool = False
+) -> Any:
+    """``numba.core.llvm_bindings.create_pass_builder``, with LLVM's loop unrolling off.
+
+    The same pipeline tuning options as numba's (speed level, both vectorizers as asked)
+    plus ``loop_unrolling = False``: see `_ScalarCompiler`.
+    """
+    options = llvmlite.binding.create_pipeline_tuning_options()
+    options.speed_level = opt
+    options.slp_vectorization = slp_vectorize
+    options.loop_vectorization = loop_vectorize
+    options.loop_unrolling = False
+    return llvmlite.binding.create_pass_builder(tm, options)
+
+
 class _ScalarCompiler(numba.core.compiler.Compiler):
-    """numba's compiler, with LLVM's loop vectorizer off while it compiles an hstraj kernel.
+    """numba's compiler, with LLVM's loop vectorizer and loop unrolling off for a kernel.
 
     The kernels loop over a few joints, segments or knots with branches and recurrences
-    inside, which the vectorizer does not speed up (batches of 64 QH165 and 200-via-point
-    candidates ran as fast without it, both degrees), but it cost about 0.4 s of the first
-    compilation (3.6 -> 3.2 s CPU quintic, 3.1 -> 2.8 s cubic, interleaved fresh processes).
-    numba reads ``config.LOOP_VECTORIZE`` whenever it builds LLVM's passes and compiles
-    under its global lock, so setting it for this compilation (the kernel's helpers, and
+    inside, which neither the vectorizer nor unrolling speeds up (batches of 64 QH165 and
+    200-via-point candidates ran as fast without them, both degrees), but they cost about
+    0.4 s (the vectorizer: 3.6 -> 3.2 s CPU quintic, 3.1 -> 2.8 s cubic) and 0.3 s (unrolling:
+    2.88 -> 2.63 s quintic, 2.00 -> 1.73 s cubic) of the first compilation (interleaved fresh
+    processes). numba reads ``config.LOOP_VECTORIZE`` and calls
+    ``numba.core.codegen.create_pass_builder`` whenever it builds LLVM's passes, and compiles
+    under its global lock, so setting both for this compilation (the kernel's helpers, and
     numba's own overloads it needs, are compiled inside it) leaves every other one alone.
     """
 
     def compile_extra(self, func: Any) -> Any:
-        """Compile ``func`` as numba does, without loop vectorization."""
+        """Compile ``func`` as numba does, without loop vectorization or unrolling."""
         config: Any = numba.config  # (its settings are set at run time: untyped)
-        saved = config.LOOP_VECTORIZE
+        codegen: Any = numba.core.codegen
+        saved, saved_builder = config.LOOP_VECTORIZE, codegen.create_pass_builder
         config.LOOP_VECTORIZE = 0
+        codegen.create_pass_builder = _scalar_pass_builder
         try:
             return super().compile_extra(func)
         finally:
             config.LOOP_VECTORIZE = saved
+            codegen.create_pass_builder = saved_builder
 
 
 def njit(func: F) -> F:
@@ -97,7 +120,7 @@ def njit(func: F) -> F:
     rely on it: roots that do not exist go to NaN and are clipped away) instead of raising.
     No fast-math, so NaN and inf keep IEEE semantics and results match the reference
     arithmetic. The kernels take float64 C-contiguous arrays only, so each compiles once.
-    LLVM's loop vectorizer is off for them (`_ScalarCompiler`).
+    LLVM's loop vectorizer and loop unrolling are off for them (`_ScalarCompiler`).
     """
     compiled: Any = numba.njit(
         cache=True, error_model="numpy", nogil=True, pipeline_class=_ScalarCompiler
