@@ -80,7 +80,7 @@ def run_quintic(
     bsz, m = dt.shape
     n = cp.shape[1]
     band = np.empty((12, m))
-    rhs = np.empty((2 * max(m - 1, 1), n))
+    rhs = np.empty((2 * (m - 1) if m > 1 else 2, n))  # (not max: see kernels.py)
     work = np.empty(_WORK)
     flags = 0
     for b in range(bsz):

@@ -245,21 +245,24 @@ def _quintic_solve(
         band[8, i], band[9, i], band[10, i], band[11, i] = (
             g, g * g, math.pow(g, 3.0), math.pow(g, 4.0))
     smallest = math.inf
-    l11 = l21 = l22 = 1.0
+    l11 = l22 = 1.0  # L of "knot 0", the boundary (known): the identity
+    l21 = 0.0
+    gr, g2r, g3r = band[8, 0], band[9, 0], band[10, 0]
     for k in range(m - 1):  # knot k + 1, between segments k (left) and k + 1 (right)
-        gl, gr = band[8, k], band[8, k + 1]
-        g2l, g2r = band[9, k], band[9, k + 1]
-        g3l, g3r = band[10, k], band[10, k + 1]
+        gl, g2l, g3l = gr, g2r, g3r
+        gr, g2r, g3r = band[8, k + 1], band[9, k + 1], band[10, k + 1]
         d11 = 192.0 * g3l + 192.0 * g3r
         d12 = 36.0 * g2r - 36.0 * g2l
         d22 = 9.0 * gl + 9.0 * gr
+        # W = L_(k-1)^-1 C, C = [[168 g3l, -24 g2l], [24 g2l, -3 gl]] the coupling to the
+        # previous knot; for knot 1 that is the boundary's, so W = C and the forward
+        # substitution below subtracts the boundary's share of the right-hand side.
+        w11 = 168.0 * g3l / l11
+        w12 = -24.0 * g2l / l11
+        w21 = (24.0 * g2l - l21 * w11) / l22
+        w22 = (-3.0 * gl - l21 * w12) / l22
         s11, s12, s22 = d11, d12, d22
-        w11 = w12 = w21 = w22 = 0.0
-        if k > 0:  # coupling to the previous knot (knot 1's is the boundary's: the rhs)
-            w11 = 168.0 * g3l / l11  # W = L_(k-1)^-1 C, C = [[168 g3l, -24 g2l],
-            w12 = -24.0 * g2l / l11  #                     [24 g2l, -3 gl]]
-            w21 = (24.0 * g2l - l21 * w11) / l22
-            w22 = (-3.0 * gl - l21 * w12) / l22
+        if k > 0:
             s11 -= w11 * w11 + w21 * w21
             s12 -= w11 * w12 + w21 * w22
             s22 -= w12 * w12 + w22 * w22
@@ -271,21 +274,26 @@ def _quintic_solve(
         if not t > 0.0:
             return 2 * k + 2, math.inf
         l22 = math.sqrt(t)
-        smallest = min(smallest, min(s11 / d11, t / d22))
+        c1, c2 = s11 / d11, t / d22
+        ratio = c2 if c2 < c1 else c1  # min(c1, c2) (not min: see kernels.py)
+        smallest = ratio if ratio < smallest else smallest
         band[0, k], band[1, k], band[2, k], band[3, k] = w11, w12, w21, w22
         band[4, k], band[5, k], band[6, k] = l11, l21, l22
     for jj in range(n):
-        # U^T y = b, knot by knot (y into rhs); b: 360 (g^4 D) on both sides for v_k,
-        # 60 (g^3 D) right minus left for a_k, less the known boundary derivatives.
-        y1 = y2 = 0.0
+        # U^T y = b, knot by knot (y into rhs), from y = the start's (v0, a0); b: 360 (g^4 D)
+        # on both sides for v_k, 60 (g^3 D) right minus left for a_k, less the end's
+        # derivatives at the last knot. Each side's term is the next knot's other side.
+        y1, y2 = ends[0, jj], ends[1, jj]
+        dr = q[jj, 1] - q[jj, 0]
+        p_r = (dr * band[11, 0]) * 360.0
+        t_r = (dr * band[10, 0]) * 60.0
         for k in range(m - 1):
-            dl, dr = q[jj, k + 1] - q[jj, k], q[jj, k + 2] - q[jj, k + 1]
-            b1 = (dl * band[11, k]) * 360.0 + (dr * band[11, k + 1]) * 360.0
-            b2 = (dl * band[10, k]) * -60.0 + (dr * band[10, k + 1]) * 60.0
-            if not zero_ends and k == 0:
-                v0, a0 = ends[0, jj], ends[1, jj]
-                b1 -= 168.0 * band[10, 0] * v0 + 24.0 * band[9, 0] * a0
-                b2 -= -24.0 * band[9, 0] * v0 - 3.0 * band[8, 0] * a0
+            dr = q[jj, k + 2] - q[jj, k + 1]
+            p_l, t_l = p_r, t_r
+            p_r = (dr * band[11, k + 1]) * 360.0
+            t_r = (dr * band[10, k + 1]) * 60.0
+            b1 = p_l + p_r
+            b2 = -t_l + t_r
             if not zero_ends and k == m - 2:
                 v1, a1 = ends[2, jj], ends[3, jj]
                 b1 -= 168.0 * band[10, m - 1] * v1 - 24.0 * band[9, m - 1] * a1

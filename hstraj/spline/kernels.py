@@ -52,7 +52,9 @@ _A_OTHER = np.array([0, 2, 2, 4])
 _BP, _ACC, _JERK, _BP9, _VEL9, _ACC9, _WORK = 0, 5, 10, 15, 24, 33, 42
 
 
-# Helpers are written out where they are used (Horner sums, clipping to [0, 1], copysign):
+# Helpers are written out where they are used (Horner sums, clipping to [0, 1], copysign,
+# min and max of two floats, as ``b if b < a else a``: numba's own min and max, the same
+# select, are overloads it compiles as functions of their own, 0.05-0.1 s of a first run):
 # every compiled function costs numba a fixed share of the first run's compilation, and a
 # callee is re-optimised inside each caller. The helpers here are `helper`s (compiled into
 # their entry point, without a dispatcher of their own). The notation in the comments:
@@ -153,10 +155,14 @@ def _cubic_segment(
     r1 = 1.0 if (r1 != r1 or r1 > 1.0) else (r1 if r1 > 0.0 else 0.0)
     p0 = ((d3 * r0 + d2) * r0 + d1) * r0 + d0
     p1 = ((d3 * r1 + d2) * r1 + d1) * r1 + d0
-    lo, hi = min(p0, p1), max(p0, p1)
+    lo = p1 if p1 < p0 else p0  # min(p0, p1)
+    hi = p1 if p1 > p0 else p0
     if not use_ends:
         p_end = ((d0 + d1) + d2) + d3
-        lo, hi = min(lo, min(d0, p_end)), max(hi, max(d0, p_end))
+        e_lo = p_end if p_end < d0 else d0
+        e_hi = p_end if p_end > d0 else d0
+        lo = e_lo if e_lo < lo else lo
+        hi = e_hi if e_hi > hi else hi
     return lo, hi, vel, acc, jerk
 
 
@@ -185,11 +191,13 @@ def _quintic_segment(
     x1 = 1.0 if (x1 != x1 or x1 > 1.0) else (x1 if x1 > 0.0 else 0.0)  # clip01
     x2 = 1.0 if (x2 != x2 or x2 > 1.0) else (x2 if x2 > 0.0 else 0.0)
     x3 = 1.0 if (x3 != x3 or x3 > 1.0) else (x3 if x3 > 0.0 else 0.0)
-    low, high = min(x2, x3), max(x2, x3)  # sorted: b1 <= b2 <= b3
+    low = x3 if x3 < x2 else x2  # sorted: b1 <= b2 <= b3
+    high = x3 if x3 > x2 else x2
     work[_BP] = 0.0
-    work[_BP + 1] = min(x1, low)
-    work[_BP + 2] = min(max(x1, low), high)
-    work[_BP + 3] = max(x1, high)
+    work[_BP + 1] = low if low < x1 else x1
+    mid = low if low > x1 else x1
+    work[_BP + 2] = high if high < mid else mid
+    work[_BP + 3] = high if high > x1 else x1
     work[_BP + 4] = 1.0
     a_peak = j_peak = 0.0
     # Values within the rounding of their evaluation count as zero: a rest-to-rest end gives
@@ -234,7 +242,8 @@ def _quintic_segment(
     lo, hi = math.inf, -math.inf
     if not use_ends:
         p_end = ((((d0 + d1) + d2) + d3) + d4) + d5
-        lo, hi = min(d0, p_end), max(d0, p_end)
+        lo = p_end if p_end < d0 else d0
+        hi = p_end if p_end > d0 else d0
     for p in range(8):  # pieces [bp9[p], bp9[p + 1]]; the flat end is the root of the pair
         x = math.nan
         fl, fr = work[_VEL9 + p], work[_VEL9 + p + 1]
