@@ -144,6 +144,19 @@ def _qp(
     return d, lam
 
 
+def _convexified(hess: scipy.sparse.csc_matrix) -> scipy.sparse.csc_matrix:
+    """The Hessian, positive semidefinite where its diagonal was negative.
+
+    Each such row's diagonal is raised to the sum of its off-diagonal magnitudes (diagonal
+    dominance there); the other rows are left as they are.
+    """
+    h = hess.tocsr()
+    diag = h.diagonal()
+    off = np.asarray(abs(h).sum(axis=1)).ravel() - np.abs(diag)
+    shift = np.where(diag < 0, off - diag, 0.0)
+    return (h + scipy.sparse.diags(shift)).tocsc()
+
+
 def _merit(x: FloatArray, r: FloatArray, mu: float) -> float:
     """The exact L1 penalty: total time plus mu times the segments' violations."""
     return float(x.sum() + mu * np.maximum(r - 1.0, 0.0).sum())
@@ -193,14 +206,24 @@ def sparse_sqp(  # noqa: C901  (one loop: model, step, correction, judgement)
             seg[keep], joint[keep], order[keep], tau[keep], rho[keep], jac[keep])
         lo = np.maximum(-radius * x, lower - x)
         hi = np.minimum(radius * x, upper - x)
-        solved = _qp(hess, jac, 1.0 - rho, lo, hi, mu if mu > 0 else 10.0)
+        rhs = 1.0 - rho
+        solved = _qp(hess, jac, rhs, lo, hi, mu if mu > 0 else 10.0)
+        if solved is None and hess.nnz:
+            # The Lagrangian Hessian need not be convex; PIQP assumes it is. Convexify.
+            hess = _convexified(hess)
+            solved = _qp(hess, jac, rhs, lo, hi, mu if mu > 0 else 10.0)
         if solved is None:  # PIQP did not converge: a smaller, better conditioned region
             radius *= 0.25
             if radius < _MIN_RADIUS:
                 return Status.FAILED, "SQP: the QP subproblem failed (PIQP)", it
             continue
         d, lam = solved
-        mu = max(mu, 2.0 * float(np.bincount(seg, lam, minlength=m).max(initial=0.0)) + 1.0)
+        # The penalty must exceed each segment's multipliers (then the L1 merit's minimisers
+        # are the problem's). A violated row's multiplier is capped by the slack's price, so
+        # only the others count: else mu doubles while a violation lasts (it reached 4.5e4
+        # on a 1000-point path, and the run crawled).
+        free = np.where(rhs >= 0, lam, 0.0)
+        mu = max(mu, 2.0 * float(np.bincount(seg, free, minlength=m).max(initial=0.0)) + 1.0)
         # Predicted gain of the penalty: the QP's objective and the linearised violation.
         lin = np.zeros(m)
         np.maximum.at(lin, seg, rho + jac @ d)
@@ -232,8 +255,9 @@ def sparse_sqp(  # noqa: C901  (one loop: model, step, correction, judgement)
             if len(gains) >= _SLOW_ITERATIONS and sum(gains[-_SLOW_ITERATIONS:]) <= (
                 _SLOW_RTOL * y.sum()
             ):
-                # Where a peak's maximiser jumps between two places the model keeps failing
-                # by a little; nothing a user can see is left to gain.
+                # Where a peak's maximiser keeps jumping between two places the model fails
+                # by a little every step and the run crawls (seen on some random walks of
+                # 300 and 1000 via points, ending 3e-6 of T above a run without this rule).
                 return Status.CONVERGED, (
                     f"SQP: converged (the last {_SLOW_ITERATIONS} steps gained "
                     f"{sum(gains[-_SLOW_ITERATIONS:]) / y.sum():.1e} of T)"), it
