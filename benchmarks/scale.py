@@ -213,9 +213,19 @@ def _previous(q: np.ndarray, degree: int, limits: Limits, args: argparse.Namespa
     env = dict(os.environ, PYTHONPATH=str(args.previous_tree))
     proc = subprocess.run([sys.executable, str(Path(__file__).with_name("_previous_tsqp.py"))],
                           input=json.dumps(job), capture_output=True, text=True, env=env,
-                          check=True, cwd=args.previous_tree)
-    out = json.loads(proc.stdout)
-    return OptimizeResult(x=np.asarray(out["x"]), nfev=out["nfev"], message=out["message"],
+                          check=False, cwd=args.previous_tree)
+    if proc.returncode != 0:  # the previous code crashed: say so, keep the run going
+        why = (f"signal {-proc.returncode}" if proc.returncode < 0
+               else (proc.stderr.strip().splitlines() or ["?"])[-1])
+        return OptimizeResult(x=None, nfev=0, message=f"crashed ({why})", wall_time=math.nan)
+    # The answer is the last thing printed; anything before it (BLAS's "On entry to DGEMV
+    # parameter number 2 had an illegal value", seen from 4174d4c's Newton step) is noted.
+    start = proc.stdout.rfind('{"x"')
+    out = json.loads(proc.stdout[start:])
+    noise = proc.stdout[:start].strip().splitlines()
+    message = out["message"] + (f" (printed {len(noise)} lines: {noise[0].strip()!r})"
+                                if noise else "")
+    return OptimizeResult(x=np.asarray(out["x"]), nfev=out["nfev"], message=message,
                           wall_time=out["wall_time"])
 
 

@@ -208,6 +208,8 @@ def test_bench_plan_smoke(tmp_path: Path) -> None:
                       "--time-limit", "5", "--previous", "HEAD"]),
         ("long_path_sweep.py", ["--paths", "3", "--max-via", "12", "--max-evals", "60"]),
         ("reference_long_paths.py", ["--sizes", "4", "--forms", "cubic_clamped"]),
+        ("spread.py", ["--sizes", "14", "--seeds", "1", "--previous", "HEAD",
+                       "--previous-sizes", "14", "--quiet"]),
     ],
 )
 def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> None:
@@ -227,6 +229,11 @@ def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> 
         assert {r["method"] for r in data["runs"]} == {"tsqp", "tsqp_previous", "tsqp_before",
                                                        "slsqp_segments"}
         assert all(r["feasible"] for r in data["runs"]) and (tmp_path / "scale.png").is_file()
+    elif script == "spread.py":
+        assert len(data["runs"]) == 2 and all(r["feasible"] for r in data["runs"])
+        # the same code on both sides (HEAD): the same answer
+        assert all(abs(r["total_time"] / r["previous"]["total_time"] - 1) < 1e-6
+                   for r in data["runs"])
     elif script == "long_path_sweep.py":
         assert data["summary"]["paths"] == 3 and data["summary"]["crashes"] == 0
     else:

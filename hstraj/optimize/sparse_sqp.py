@@ -25,8 +25,9 @@ over every segment). This solver removes both causes:
 
 Every evaluated candidate is time-scaled onto the limits by the tracker, so the best
 feasible timing seen is what tsqp returns, whatever the iterate's small infeasibility.
-Measured on random 200 to 1000 via-point paths (`benchmarks/scale.py`): 10 to 40 iterations,
-quadratic convergence at the end.
+Measured on random walks of 20 to 1000 via points (`benchmarks/scale.py`, `spread.py`):
+7 to 35 iterations with quadratic convergence at the end on most; up to the 200-iteration
+limit where the start lies far above the answer (25 % to 3x on some 1000-point walks).
 """
 
 from __future__ import annotations

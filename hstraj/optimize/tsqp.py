@@ -60,7 +60,8 @@ class TSQPOptions:
 
     Attributes:
         max_iter: iteration limit; None for 200 (SLSQP on short paths; the sparse SQP takes
-            10 to 40 on random paths of 20 to 1000 via points).
+            7 to 35 on most random paths of 20 to 1000 via points, up to 200 where its
+            start is far from the answer).
         ftol: SLSQP's tolerance on the objective (relative, on the predicted gain, for the
             sparse SQP).
     """
