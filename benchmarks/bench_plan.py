@@ -33,20 +33,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _common import RESULTS_DIR, machine_info, write_json  # noqa: E402
+from _common import RESULTS_DIR, export_revision, machine_info, write_json  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The issue's figure for the QH165 quintic default plan before #15 [s].
 ISSUE_BEFORE = 15e-3
 SPLINES = ("quintic", "cubic", "cubic-paper")
-
-
-def export_revision(rev: str, into: Path) -> Path:
-    """Export the files of a git revision into ``into`` (no .git, no build)."""
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
-                             capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
-    return into
 
 
 def worker(plans: int) -> dict[str, Any]:
