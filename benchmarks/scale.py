@@ -184,7 +184,8 @@ def _run(method: str, q: np.ndarray, spline: str, limits: Limits, args: argparse
             opt = time_scaled_sqp(problem, max_evals=args.max_evals, callback=stop_tsqp)
             nfev = int(opt.nfev)  # candidates and Jacobians
         elif method == "tsqp_previous":
-            opt = _previous(q, degree, limits, args)
+            opt = _previous(q, degree, limits, args.previous_tree, args.max_evals,
+                            args.tsqp_time_limit)
             nfev = int(opt.nfev)
         elif method == "tsqp_before":
             opt = _before_tsqp(problem, args.max_evals, args.time_limit)
@@ -203,17 +204,16 @@ def _run(method: str, q: np.ndarray, spline: str, limits: Limits, args: argparse
     }
 
 
-def _previous(q: np.ndarray, degree: int, limits: Limits, args: argparse.Namespace
-              ) -> OptimizeResult:
-    """tsqp of the exported revision (``args.previous_tree``), in a child process."""
-    job = {"q": q.tolist(), "degree": degree, "max_evals": args.max_evals,
-           "time_limit": args.tsqp_time_limit,
+def _previous(q: np.ndarray, degree: int, limits: Limits, tree: Path, max_evals: int,
+              time_limit: float) -> OptimizeResult:
+    """tsqp of the revision exported into ``tree``, in a child process."""
+    job = {"q": q.tolist(), "degree": degree, "max_evals": max_evals, "time_limit": time_limit,
            "limits": [np.asarray(v).tolist() for v in (limits.velocity, limits.acceleration,
                                                        limits.jerk)]}
-    env = dict(os.environ, PYTHONPATH=str(args.previous_tree))
+    env = dict(os.environ, PYTHONPATH=str(tree))
     proc = subprocess.run([sys.executable, str(Path(__file__).with_name("_previous_tsqp.py"))],
                           input=json.dumps(job), capture_output=True, text=True, env=env,
-                          check=False, cwd=args.previous_tree)
+                          check=False, cwd=tree)
     if proc.returncode != 0:  # the previous code crashed: say so, keep the run going
         why = (f"signal {-proc.returncode}" if proc.returncode < 0
                else (proc.stderr.strip().splitlines() or ["?"])[-1])

@@ -89,11 +89,9 @@ def main() -> None:
     data: dict[str, Any] = {"description": __doc__.splitlines()[0],
                             "machine": C.machine_info(1), "time_limit": args.time_limit,
                             "runs": []}
-    # scale._previous's arguments: the exported tree, the budget, the time limit.
-    job = argparse.Namespace(max_evals=10**9, tsqp_time_limit=args.time_limit)
     with tempfile.TemporaryDirectory(prefix="spread-previous-") as tmp:
         if args.previous:
-            job.previous_tree = C.export_revision(args.previous, Path(tmp))
+            tree = C.export_revision(args.previous, Path(tmp))
             data["previous"] = args.previous
         for n_via in map(int, args.sizes.split(",")):
             for seed in range(1, args.seeds + 1):
@@ -105,7 +103,8 @@ def main() -> None:
                     row = {"n_via": n_via, "seed": seed, "spline": spline, **run,
                            "total_time": check["total_time"], "feasible": check["feasible"]}
                     if args.previous and n_via in prev_sizes:
-                        opt = scale._previous(q, degree, limits, job)
+                        opt = scale._previous(q, degree, limits, tree, 10**9,
+                                              args.time_limit)
                         pc = (C.exact_check(q, opt.x, degree, limits) if opt.x is not None
                               else {"total_time": math.nan, "feasible": False})
                         row["previous"] = {"wall_time": opt.wall_time,

@@ -9,6 +9,7 @@ from scipy.optimize import minimize
 
 import hstraj.optimize.sparse_sqp as sparse_sqp
 import hstraj.optimize.tsqp as tsqp
+from hstraj.optimize import curvature
 from hstraj.optimize.base import Status
 from hstraj.optimize.curvature import banded_hessian
 from hstraj.optimize.tsqp import time_scaled_sqp
@@ -69,7 +70,7 @@ def test_window_max() -> None:
 def test_the_hessian_band_is_checked_not_assumed(rng: np.random.Generator, degree: int) -> None:
     """The grouped Hessian of a real Lagrangian (the active rows of a 40-interval walk)
     against dense central differences of the same exact gradient: within 1 % of its largest
-    entry with `HESSIAN_GROUPS`, and worse with the 7 groups used before."""
+    entry with `curvature.GROUPS` (11), and worse with the 7 groups used before."""
     problem = _walk(rng, 41, degree)
     sens = PeakSensitivity(problem.q_via, degree)
     x = tsqp.saturate(lambda d: problem.segment_ratios(d)[0], problem.lower, sweeps=8)
@@ -98,9 +99,9 @@ def test_the_hessian_band_is_checked_not_assumed(rng: np.random.Generator, degre
     dense = 0.5 * (dense + dense.T)
     scale = np.abs(dense).max()
     err = {g: np.abs(banded_hessian(gradient, x, gradient(x), groups=g).toarray() - dense).max()
-           / scale for g in (7, sparse_sqp.HESSIAN_GROUPS)}
-    assert err[sparse_sqp.HESSIAN_GROUPS] <= 1e-2
-    assert err[sparse_sqp.HESSIAN_GROUPS] < err[7]
+           / scale for g in (7, curvature.GROUPS)}
+    assert err[curvature.GROUPS] <= 1e-2
+    assert err[curvature.GROUPS] < err[7]
 
 
 def test_a_failing_qp_shrinks_the_region_and_then_gives_up(

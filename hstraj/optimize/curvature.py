@@ -26,7 +26,9 @@ IntArray = NDArray[np.intp]
 
 #: Directions of the grouped finite differences: entries up to GROUPS // 2 intervals off
 #: the diagonal are kept (they decay like 0.43^k for the quintic, 0.27^k for the cubic).
-GROUPS = 7
+#: 7 (half bandwidth 3) took 123 iterations of tsqp's sparse SQP instead of 31 on a 1000
+#: via-point path: the entries left out and the grouping's error spoil the model.
+GROUPS = 11
 #: Relative step of those finite differences (the gradients are exact to about 1e-10).
 _REL_STEP = 1e-6
 

@@ -51,10 +51,6 @@ IntArray = NDArray[np.intp]
 
 #: Largest step of an interval, relative to it: the trust region's cap and its start.
 MAX_STEP = 0.25
-#: Grouped directions of the Lagrangian Hessian's differences (half bandwidth 5). 7 (half
-#: bandwidth 3) took 123 iterations instead of 31 on a 1000 via-point path: the entries left
-#: out and the grouping's error spoil the model.
-HESSIAN_GROUPS = 11
 #: A segment's rows enter the QP if rho > 1 - reach, reach the smaller of the trust radius
 #: and this multiple of the last step nearby (at least _MIN_REACH): near the optimum the
 #: steps are small, and the rows a step cannot reach only cost QP time.
@@ -291,4 +287,4 @@ def _lagrangian_hessian(
         tracker.spend(1)  # one spline solve and one adjoint solve
         return sens.ratio_gradient(xx, seg, joint, order, tau, lim, weight)[1]
 
-    return curvature.banded_hessian(gradient, x, gradient(x), groups=HESSIAN_GROUPS)
+    return curvature.banded_hessian(gradient, x, gradient(x))

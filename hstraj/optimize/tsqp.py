@@ -150,13 +150,16 @@ class _Tracker(Tracker):
 
     def row_jacobian(
         self, sens: PeakSensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
-        order: IntArray, tau: FloatArray | None = None, refine: bool = False,
+        order: IntArray, tau: FloatArray,
     ) -> tuple[FloatArray, scipy.sparse.csr_matrix]:
-        """Rho and d rho / d dt (R, m) of the rows (segment, joint, order 1..3), counted."""
+        """Rho and d rho / d dt (R, m) of the rows (segment, joint, order 1..3), counted.
+
+        Each row is the local maximum of its segment near tau (`PeakSensitivity.extrema`).
+        """
         self.spend(1)  # one spline solve and one peak search (of the rows only)
         self.njev += 1
         lim = self.limits[order - 1, joint]
-        res = sens.jacobian(dt, seg, joint, order, tau=tau, scale=lim, refine=refine)
+        res = sens.jacobian(dt, seg, joint, order, tau=tau, scale=lim)
         rho = (res.peak / lim) ** (1.0 / order)
         with np.errstate(divide="ignore", invalid="ignore"):
             factor = np.where(res.peak > 0, rho / (order * res.peak), 0.0)
