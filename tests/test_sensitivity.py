@@ -14,12 +14,20 @@ from scipy.interpolate import make_interp_spline
 import hstraj.spline.sensitivity as sensitivity
 from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.spline.sensitivity import PeakSensitivity
+from hstraj.timing.limits import Boundary
 
 KEYS = {1: "velocity", 2: "acceleration", 3: "jerk"}
 
 
 def _walk(rng: np.random.Generator, n_via: int, n: int = 3) -> np.ndarray:
     return np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+
+
+def _boundary(rng: np.random.Generator, degree: int, n: int = 3) -> Boundary:
+    """Non-zero end velocities (and accelerations for the quintic), the form honours all."""
+    v0, v1 = rng.uniform(-1.0, 1.0, (2, n))
+    a0, a1 = rng.uniform(-2.0, 2.0, (2, n)) if degree == 5 else np.zeros((2, n))
+    return Boundary(v0, v1, a0, a1)
 
 
 def _all_rows(m: int, n: int) -> tuple[np.ndarray, ...]:
@@ -47,16 +55,40 @@ def test_knot_derivatives_match_scipy(rng: np.random.Generator, degree: int) -> 
 
 
 @pytest.mark.parametrize("degree", [3, 5])
-@pytest.mark.parametrize("n_via", [2, 3, 6, 31])
-def test_jacobian_matches_dense_finite_differences(
+@pytest.mark.parametrize("n_via", [2, 3, 9])
+def test_knot_derivatives_meet_a_non_rest_boundary(
     rng: np.random.Generator, degree: int, n_via: int
 ) -> None:
+    """Non-zero end velocities (and accelerations, quintic) against scipy's spline with the
+    same end conditions."""
+    q = _walk(rng, n_via)
+    dt = rng.uniform(0.3, 2.0, n_via - 1)
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    b = _boundary(rng, degree)
+    start = [(1, b.start_velocity)] + ([(2, b.start_acceleration)] if degree == 5 else [])
+    end = [(1, b.end_velocity)] + ([(2, b.end_acceleration)] if degree == 5 else [])
+    ref = make_interp_spline(t, q, k=degree, bc_type=(start, end))
+    vel, acc = PeakSensitivity(q, degree, b).knot_derivatives(dt)
+    np.testing.assert_allclose(vel, ref(t, 1), atol=1e-11 * np.abs(ref(t, 1)).max())
+    if degree == 5:
+        np.testing.assert_allclose(acc, ref(t, 2), atol=1e-11 * np.abs(ref(t, 2)).max())
+
+
+@pytest.mark.parametrize("rest", [True, False])
+@pytest.mark.parametrize("degree", [3, 5])
+@pytest.mark.parametrize("n_via", [2, 3, 6, 31])
+def test_jacobian_matches_dense_finite_differences(
+    rng: np.random.Generator, degree: int, n_via: int, rest: bool
+) -> None:
+    """Against central differences of the evaluator's peaks, rest to rest and not (the
+    boundary in the first and last segments' data and in the system's right-hand side)."""
     q = _walk(rng, n_via)
     m = n_via - 1
     dt = rng.uniform(0.4, 1.6, m)
     seg, jnt, order = _all_rows(m, 3)
-    res = PeakSensitivity(q, degree).jacobian(dt, seg, jnt, order)
-    ev = PeakEvaluator(q, degree)
+    b = None if rest else _boundary(rng, degree)
+    res = PeakSensitivity(q, degree, b).jacobian(dt, seg, jnt, order)
+    ev = PeakEvaluator(q, degree, b)
     np.testing.assert_allclose(res.peak, _peaks(ev, dt[None, :], seg, jnt, order)[0],
                                rtol=1e-11, atol=1e-13)
     h = 1e-6 * dt
@@ -64,7 +96,10 @@ def test_jacobian_matches_dense_finite_differences(
     minus = _peaks(ev, dt - np.diag(h), seg, jnt, order)
     fd = ((plus - minus) / (2 * h[:, None])).T  # (rows, m)
     scale = np.abs(fd).max(axis=1, keepdims=True)
-    assert np.all(np.abs(res.jacobian.toarray() - fd) <= 1e-6 * scale + 1e-12)
+    # A peak at a fixed boundary value (|v0|, |a1| ...) has zero derivative; its differences
+    # are rounding, about 1e-16 peak / h: the absolute tolerance is 100 times that.
+    noise = 1e-8 * res.peak[:, None] + 1e-12
+    assert np.all(np.abs(res.jacobian.toarray() - fd) <= 1e-6 * scale + noise)
 
 
 @pytest.mark.parametrize("degree", [3, 5])
@@ -118,10 +153,11 @@ def test_extrema_hold_every_local_maximum() -> None:
         assert value[row == r].max() == pytest.approx(peaks[r], rel=1e-12)
 
 
+@pytest.mark.parametrize("rest", [True, False])
 @pytest.mark.parametrize("degree", [3, 5])
 @pytest.mark.parametrize("n_via", [2, 3, 31])
 def test_ratio_gradient_matches_dense_finite_differences(
-    rng: np.random.Generator, degree: int, n_via: int
+    rng: np.random.Generator, degree: int, n_via: int, rest: bool
 ) -> None:
     """The adjoint gradient of sum w_i (peak_i / L_i)^(1/r_i), against central differences
     of the evaluator's peaks (a separate code path), with the rows' local maxima moving."""
@@ -129,7 +165,8 @@ def test_ratio_gradient_matches_dense_finite_differences(
     m = n_via - 1
     dt = rng.uniform(0.4, 1.6, m)
     seg, jnt, order = _all_rows(m, 3)
-    sens = PeakSensitivity(q, degree)
+    b = None if rest else _boundary(rng, degree)
+    sens = PeakSensitivity(q, degree, b)
     # The global maximum of each row (the evaluator's peak): extrema's largest per row.
     row, tau, value = sens.extrema(dt, seg, jnt, order)
     best = np.full(seg.size, -1.0)
@@ -140,7 +177,7 @@ def test_ratio_gradient_matches_dense_finite_differences(
     scale = rng.uniform(0.5, 2.0, seg.size)
     w = rng.uniform(0.0, 1.0, seg.size)
     rho, grad = sens.ratio_gradient(dt, seg, jnt, order, at, scale, w)
-    ev = PeakEvaluator(q, degree)
+    ev = PeakEvaluator(q, degree, b)
     np.testing.assert_allclose(
         rho, (_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
         rtol=1e-10)

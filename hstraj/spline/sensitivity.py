@@ -2,7 +2,11 @@
 
 The interpolating spline in Hermite form has unknown knot velocities (cubic) or velocities
 and accelerations (quintic) ``x`` that solve a banded SPD system ``A(dt) x = b(dt)`` (see
-`hstraj.spline`). A segment peak ``F = max_tau |q^(r)(tau)|`` of joint j on segment i is the
+`hstraj.spline`). The end knots' derivatives are the boundary's (fixed, not unknowns): they
+enter b through the first and last segments' coupling and those segments' Hermite data
+(``dt v0, dt^2 a0, ...``) explicitly, so a non-rest boundary changes no formula below.
+
+A segment peak ``F = max_tau |q^(r)(tau)|`` of joint j on segment i is the
 value of a polynomial at its maximiser tau*; by the envelope theorem (tau* is a maximiser, so
 the derivative of F along tau* vanishes, or tau* sits at a segment end that does not move in
 the normalised time tau) ``dF/d dt = dF/d dt |_(tau* fixed)``, and
@@ -35,6 +39,9 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 from numpy.typing import ArrayLike, NDArray
+
+from hstraj.spline.hermite import _boundary_arrays
+from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -85,19 +92,25 @@ class PeakJacobian:
 
 
 class PeakSensitivity:
-    """Derivatives of per-segment peaks of the rest-to-rest interpolating spline.
+    """Derivatives of per-segment peaks of the interpolating spline (knots at the via points).
 
     Args:
         q_via: joint via points (n_via, n_joints) [rad].
-        degree: 3 (cubic, clamped: zero end velocities) or 5 (quintic: zero end velocities
-            and accelerations).
+        degree: 3 (the paper's cubic: end velocities) or 5 (quintic: end velocities and
+            accelerations).
+        boundary: end velocities and accelerations; None for rest to rest. The paper's
+            cubic refuses non-zero end accelerations (`hstraj.errors.SplineError`).
     """
 
-    def __init__(self, q_via: ArrayLike, degree: int) -> None:
+    def __init__(
+        self, q_via: ArrayLike, degree: int, boundary: Boundary | None = None
+    ) -> None:
         self.q = np.asarray(q_via, dtype=float)
         if degree not in _HERMITE:
             raise ValueError(f"degree must be 3 or 5, got {degree!r}")
         self.degree = degree
+        v0, v1, a0, a1, _ = _boundary_arrays(boundary, self.q.shape[1], degree)
+        self.ends = np.stack([v0, a0, v1, a1]).astype(float)  # (4, n)
         self.m = self.q.shape[0] - 1
         self.delta = np.diff(self.q, axis=0)  # (m, n)
         self.c = 2 if degree == 5 else 1  # unknowns per interior knot
@@ -114,6 +127,8 @@ class PeakSensitivity:
             ab[1] = 2.0 * (g[:-1] + g[1:])
             ab[0, 1:] = g[1:-1]
             rhs = 3.0 * ((g2 * d.T)[:, :-1] + (g2 * d.T)[:, 1:]).T
+            rhs[0] -= g[0] * self.ends[0]  # the known end velocities' share
+            rhs[-1] -= g[-1] * self.ends[2]
             return ab, rhs
         ab = np.zeros((4, 2 * (m - 1)))
         ab[3, 0::2] = 192.0 * (g3[:-1] + g3[1:])  # A[v_k, v_k]
@@ -128,10 +143,16 @@ class PeakSensitivity:
         rhs = np.empty((2 * (m - 1), d.shape[1]))
         rhs[0::2] = 360.0 * (g4d[:-1] + g4d[1:])
         rhs[1::2] = 60.0 * (g3d[1:] - g3d[:-1])
+        # The known end knots' share: A[knot 1, knot 0] (segment 0), A[knot m-1, knot m].
+        v0, a0, v1, a1 = self.ends
+        rhs[0] -= 168.0 * g3[0] * v0 + 24.0 * g2[0] * a0
+        rhs[1] -= -24.0 * g2[0] * v0 - 3.0 * g[0] * a0
+        rhs[-2] -= 168.0 * g3[-1] * v1 - 24.0 * g2[-1] * a1
+        rhs[-1] -= 24.0 * g2[-1] * v1 - 3.0 * g[-1] * a1
         return ab, rhs
 
     def knot_derivatives(self, dt: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """Knot velocities and accelerations (m + 1, n) of the spline (zero at the ends)."""
+        """Knot velocities and accelerations (m + 1, n); the boundary's at the end knots."""
         dt = np.asarray(dt, dtype=float)
         return self._solve(1.0 / dt)[1:]
 
@@ -151,6 +172,7 @@ class PeakSensitivity:
         m, n = self.m, self.q.shape[1]
         vel = np.zeros((m + 1, n))
         acc = np.zeros((m + 1, n))
+        vel[0], acc[0], vel[m], acc[m] = self.ends
         if m == 1:
             return np.zeros((0, 0)), vel, acc
         ab, rhs = self._band(g)
