@@ -21,7 +21,7 @@ from hstraj.errors import BudgetError, PlanningError, SplineError
 from hstraj.optimize.base import Status
 from hstraj.optimize.harmony import HarmonyOptions, harmony_search
 from hstraj.optimize.sqp import SQPOptions, sqp
-from hstraj.optimize.tsqp import TSQPOptions, time_scaled_sqp
+from hstraj.optimize.tsqp import TSQPOptions, sparse_eligible, time_scaled_sqp
 from hstraj.presets import get_preset, options_for, resolve
 from hstraj.result import PlanResult
 from hstraj.spline.forms import BOUNDARY_MET, spline_name, unmet_boundary
@@ -108,9 +108,11 @@ def _start(problem: TimingProblem, x0: FloatArray | None, default: FloatArray) -
 def _run_tsqp(problem: TimingProblem, opts: TSQPOptions, run: Run) -> Ran:
     if run.max_evals < 1:
         raise run.refuse("tsqp", 1, "1 for the search")
-    if not problem.rest_to_rest:
+    if not (problem.rest_to_rest or sparse_eligible(problem)):
         ran = _run_sqp(problem, SQPOptions(), run)
-        return replace(ran, note="tsqp needs rest-to-rest boundaries; the paper's SQP ran instead")
+        return replace(ran, note=(
+            "tsqp needs rest-to-rest boundaries for this spline and these constraints; "
+            "the paper's SQP ran instead"))
     opt = time_scaled_sqp(
         problem, run.x0, max_evals=run.max_evals, stop_below=run.stop_below,
         callback=run.callback, max_iter=opts.max_iter, ftol=opts.ftol,

@@ -31,7 +31,8 @@ class PlanResult:
         spline: "quintic", "cubic" (two extra knots: meets the boundary accelerations) or
             "cubic-paper" (knots at the via points only: boundary velocities only).
         method: the method that actually ran: "tsqp", "nhs", "ihs", "hs" or "sqp" (tsqp
-            falls back to "sqp" for boundaries that are not rest to rest).
+            falls back to "sqp" for boundaries that are not rest to rest where its analytic
+            Jacobians do not reach: the end-knot cubic, a torque or user constraint).
         requested_method: the method asked for.
         seed: the seed given (None: not seeded).
         limit_mode: "scaled" or "penalty".

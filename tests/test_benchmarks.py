@@ -210,6 +210,7 @@ def test_bench_plan_smoke(tmp_path: Path) -> None:
         ("reference_long_paths.py", ["--sizes", "4", "--forms", "cubic_clamped"]),
         ("spread.py", ["--sizes", "14", "--seeds", "1", "--previous", "HEAD",
                        "--previous-sizes", "14", "--quiet"]),
+        ("boundaries.py", ["--sizes", "14", "--time-limit", "30", "--quiet"]),
     ],
 )
 def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> None:
@@ -233,6 +234,13 @@ def test_long_path_scripts_run(tmp_path: Path, script: str, args: list[str]) -> 
         assert len(data["runs"]) == 2 and all(r["feasible"] for r in data["runs"])
         # the same code on both sides (HEAD): the same answer
         assert all(abs(r["total_time"] / r["previous"]["total_time"] - 1) < 1e-6
+                   for r in data["runs"])
+    elif script == "boundaries.py":
+        assert [r["form"] for r in data["runs"]] == ["quintic-moving", "cubic-paper-moving",
+                                                     "cubic"]
+        # both routes end within the limits by the exact check; the new is not worse
+        assert all(r[s]["feasible"] for r in data["runs"] for s in ("old", "new"))
+        assert all(r["new"]["total_time"] <= r["old"]["total_time"] * (1 + 1e-6)
                    for r in data["runs"])
     elif script == "long_path_sweep.py":
         assert data["summary"]["paths"] == 3 and data["summary"]["crashes"] == 0

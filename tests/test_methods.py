@@ -63,10 +63,19 @@ def test_harmony_x0_reaches_the_initial_memory(rng: np.random.Generator) -> None
     assert without.total_time > with_x0.total_time * 1.01
 
 
+class _OwnVelocityLimit(hstraj.VelocityLimit):
+    """A user's constraint (the same numbers), which tsqp's analytic Jacobians do not know."""
+
+
 def test_tsqp_falls_back_to_sqp_and_says_so(rng: np.random.Generator) -> None:
     n = 3
     boundary = hstraj.Boundary(np.full(n, 0.1), np.zeros(n))
-    problem = _problem(rng, boundary=boundary, limit_mode="penalty")
+    # Built-in limits: tsqp covers the moving boundary itself (its sparse SQP).
+    covered = hstraj.solve(_problem(rng, boundary=boundary, limit_mode="penalty"), "tsqp")
+    assert covered.method == "tsqp" and covered.feasible
+    q = np.cumsum(rng.uniform(-0.6, 0.6, (7, 3)), axis=0)
+    own = [_OwnVelocityLimit(np.full(3, 2.0)), hstraj.AccelerationLimit(np.full(3, 6.0))]
+    problem = hstraj.TimingProblem(q, own, 5, boundary, limit_mode="penalty")
     res = hstraj.solve(problem, "tsqp", max_evals=3000)
     assert res.method == "sqp" and res.requested_method == "tsqp"
     assert "SQP ran instead" in res.message

@@ -103,11 +103,56 @@ def test_saturate_improves_on_the_scaled_start(case) -> None:
     assert problem.evaluate(sat[None, :] * (1 + 1e-9), scaled=False).feasible[0]
 
 
-def test_refuses_moving_boundaries(case) -> None:
-    _, q, lim = case
-    b = Boundary(np.full(6, 0.01), np.zeros(6))
+def test_refuses_moving_boundaries_it_has_no_jacobians_for() -> None:
+    """The end-knot cubic (its own spline) with non-zero end velocities: no sensitivities."""
+    q = np.array([[0.0, 0.0], [0.5, -0.3], [1.0, 0.2], [0.4, 0.9]])
+    lim = Limits(np.ones(2), np.full(2, 2.0), np.full(2, 10.0))
+    b = Boundary(np.full(2, 0.1), np.zeros(2))
+    problem = TimingProblem(q, lim, 3, b, limit_mode="penalty", extra_knots=True)
     with pytest.raises(PlanningError, match="rest-to-rest"):
-        time_scaled_sqp(TimingProblem(q, lim, 5, b, limit_mode="penalty"))
+        time_scaled_sqp(problem)
+
+
+def _moving_problem(
+    rng: np.random.Generator, n_via: int, n: int, degree: int
+) -> TimingProblem:
+    """A random walk with non-zero end velocities (and accelerations, quintic)."""
+    q = np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+    v, a = rng.uniform(0.5, 2, n), rng.uniform(0.5, 3, n)
+    lim = Limits(v, a, rng.uniform(1, 10, n))
+    v0, v1 = rng.uniform(-0.4, 0.4, (2, n)) * v
+    a0, a1 = rng.uniform(-0.4, 0.4, (2, n)) * a if degree == 5 else np.zeros((2, n))
+    return TimingProblem(q, lim, degree, Boundary(v0, v1, a0, a1), limit_mode="penalty")
+
+
+@pytest.mark.parametrize("degree", [3, 5])
+def test_moving_boundaries_match_a_many_start_reference(
+    rng: np.random.Generator, degree: int
+) -> None:
+    """Non-zero end velocities (and accelerations, quintic): nothing is time-scaled, the
+    sparse SQP runs; it ends within the limits by the exact check, the boundary met, and
+    as low as the best of 12 SLSQP starts on the problem's dense constraints (finite
+    differences of the evaluator, independent of the analytic Jacobians)."""
+    from hstraj.methods import solve
+
+    for n_via in (3, 7):
+        problem = _moving_problem(rng, n_via, 2, degree)
+        res = time_scaled_sqp(problem)
+        assert res.success and "SQP:" in res.message and "SLSQP" not in res.message
+        best = np.inf
+        for x0 in rng.uniform(problem.lower, problem.upper, (12, problem.n_vars)):
+            r = minimize(np.sum, x0, jac=np.ones_like, bounds=problem.bounds, method="SLSQP",
+                         constraints=[{"type": "ineq", "fun": problem.constraints}],
+                         options={"maxiter": 300, "ftol": 1e-12})
+            if problem.constraints(r.x).min() >= -1e-9:
+                best = min(best, r.x.sum())
+        assert res.fun <= best * (1 + 1e-6)
+        plan = solve(problem, "tsqp")
+        assert plan.method == "tsqp" and plan.feasible and "SQP ran instead" not in plan.message
+        assert plan.total_time == pytest.approx(res.fun, rel=1e-12)
+        b = problem.boundary
+        ends = plan.trajectory(np.array([0.0, plan.total_time]), 1)
+        np.testing.assert_allclose(ends, [b.start_velocity, b.end_velocity], atol=1e-9)
 
 
 def _ur5_like_walk(rng: np.random.Generator, n_via: int, degree: int) -> TimingProblem:

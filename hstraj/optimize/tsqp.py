@@ -22,7 +22,12 @@ method makes the same idea fast and keeps it fast as the path grows:
    the path, so one region's poor model does not hold the rest back.
 
 The answer is time-scaled once more at the end, so it is feasible by construction (rest to
-rest). Being local, it finds the optimum of the basin its start lies in; `plan` can follow a
+rest). With a non-zero boundary (velocities or accelerations the form honours) time scaling
+would change the boundary, so nothing is scaled: the start is stretched until it is
+feasible, the sparse SQP runs at every length, and the answer is the best candidate found
+within the limits as it is.
+
+Being local, it finds the optimum of the basin its start lies in; `plan` can follow a
 harmony search with it (``polish=True``) for a global search with an exact finish.
 """
 
@@ -48,7 +53,7 @@ from hstraj.timing.constraints import (
     PositionRange,
     VelocityLimit,
 )
-from hstraj.timing.problem import SCALE_MARGIN, TimingProblem
+from hstraj.timing.problem import RATIO_TOL, SCALE_MARGIN, TimingProblem
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -85,6 +90,11 @@ class TSQPOptions:
 DENSE_MAX_INTERVALS = 10
 #: Sweeps of `saturate` for the sparse path's start (each one evaluation).
 _SWEEPS = 32
+#: Not at rest: a candidate is kept if every ratio rho <= 1 + this. rho is the k-th root
+#: (k <= 3) of peak / limit, which the final check allows up to 1 + RATIO_TOL.
+_ROOT_TOL = RATIO_TOL / 4
+#: Not at rest: stretches of the start by this factor tried until it is feasible.
+_STRETCH, _STRETCHES = 1.25, 60
 
 
 class _Tracker(Tracker):
@@ -105,6 +115,7 @@ class _Tracker(Tracker):
         self.callback = callback
         self.njev = 0
         self.limits = _derivative_limits(problem)  # (3, n), inf where nothing limits it
+        self.rest = problem.rest_to_rest  # else candidates are kept as they are, unscaled
 
     def segment_ratios(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Tightest ratio of every segment r (B, m) and the position excess (B,), counted."""
@@ -130,13 +141,20 @@ class _Tracker(Tracker):
         return rows, excess
 
     def keep_best(self, dt: FloatArray, r: FloatArray, excess: FloatArray) -> None:
-        """Every evaluated candidate, time-scaled, is a feasible timing: keep the best."""
+        """Every evaluated candidate, time-scaled, is a feasible timing: keep the best.
+
+        Not at rest, a candidate is kept as it is, if it is within the limits.
+        """
         # On plain floats (SLSQP's line search evaluates one candidate at a time, a Jacobian
         # a batch of m + 1; either way arrays cost more than floats); the first best row.
         best, k_best, s_best = math.inf, -1, 1.0
         rows = zip(r.max(axis=1, initial=0.0).tolist(), excess.tolist(),
                    dt.sum(axis=1).tolist(), strict=True)
         for k, (top, ex, length) in enumerate(rows):
+            if not self.rest:
+                if ex <= 0.0 and top <= 1.0 + _ROOT_TOL and length < best:
+                    best, k_best = length, k
+                continue
             s = top * (1.0 + SCALE_MARGIN)
             if ex <= 0.0 and math.isfinite(s):
                 s = s if s > 0 else 1.0
@@ -185,18 +203,17 @@ def _derivative_limits(problem: TimingProblem) -> FloatArray:
     return out
 
 
-def _sparse_eligible(problem: TimingProblem) -> bool:
+def sparse_eligible(problem: TimingProblem) -> bool:
     """Whether the analytic Jacobians cover every constraint of the problem.
 
-    They do for the built-in kinematic limits and the position range, on the cubic or
-    quintic at rest in what the spline form honours (`TimingProblem.rest_to_rest`, as the
-    evaluator decides it: the paper's cubic is at rest with zero end velocities whatever
-    accelerations the boundary states) and without the extra end knots (another spline);
-    a torque or user constraint takes the dense path.
+    They do for the built-in kinematic limits and the position range, on the quintic or the
+    paper's cubic, with any boundary the form honours (`PeakSensitivity` takes it), without
+    the extra end knots (another spline); a torque or user constraint takes the dense path
+    (rest to rest; `hstraj.solve` runs the paper's SQP otherwise).
     """
     builtin = (VelocityLimit, AccelerationLimit, JerkLimit, PositionRange)
     return (
-        problem.degree in (3, 5) and problem.rest_to_rest and not problem.extra_knots
+        problem.degree in (3, 5) and not problem.extra_knots
         and all(type(c) in builtin for c in problem.constraint_list)
     )
 
@@ -234,6 +251,22 @@ def saturate(
     return best if best is not None else x
 
 
+def _stretched(tracker: _Tracker, start: FloatArray) -> FloatArray:
+    """Not at rest: the start stretched by powers of _STRETCH until it is feasible.
+
+    Time scaling is not exact here (the boundary does not scale), so `saturate`'s timing
+    may break a limit near the ends; returns the first feasible stretch, else the start
+    (the sparse SQP's elastic subproblems then look for a feasible point).
+    """
+    x = start.copy()
+    for _ in range(_STRETCHES):
+        r, excess = tracker.segment_ratios(x[None, :])
+        if r.max() <= 1.0 + _ROOT_TOL and excess[0] <= 0.0:
+            return x
+        x = np.minimum(x * _STRETCH, tracker.problem.upper)
+    return start
+
+
 def time_scaled_sqp(
     problem: TimingProblem,
     x0: ArrayLike | None = None,
@@ -244,10 +277,10 @@ def time_scaled_sqp(
     max_iter: int | None = None,
     ftol: float = 1e-12,
 ) -> OptimizeResult:
-    """Minimise the total time of a rest-to-rest timing problem by time-scaled SQP.
+    """Minimise the total time of a timing problem by time-scaled SQP.
 
     Args:
-        problem: the timing problem; its boundary must be rest to rest.
+        problem: the timing problem; rest to rest, or one that `sparse_eligible` accepts.
         x0: start intervals (m,) [s]; None for the Eq. (14) shape, saturated and time-scaled.
         max_evals: budget of candidate evaluations plus Jacobians (each counts one).
         stop_below: stop once a feasible total time below this is found [s].
@@ -261,9 +294,10 @@ def time_scaled_sqp(
         `OptimizeResult` with x (the best feasible intervals found, time-scaled), fun (their
         total time), success, status, message, nfev, njev, nit, history, wall_time.
     """
-    if not problem.rest_to_rest:
+    if not (problem.rest_to_rest or sparse_eligible(problem)):
         raise PlanningError(
-            "time_scaled_sqp needs rest-to-rest boundaries; use method='sqp' for others"
+            "time_scaled_sqp needs rest-to-rest boundaries for this problem (a torque or "
+            "user constraint, or the end-knot cubic); use method='sqp'"
         )
     tracker = _Tracker(problem, max_evals, stop_below, callback)
     status, message, nit = Status.CONVERGED, "", 0
@@ -278,15 +312,19 @@ def time_scaled_sqp(
             start = saturate(lambda d: tracker.segment_ratios(d)[0], start, sweeps=sweeps)
         else:
             tracker.segment_ratios(start[None, :])
+        if not problem.rest_to_rest:
+            start = _stretched(tracker, start)
         start = np.clip(tracker.best_x if tracker.best_x is not None else start,
                         problem.lower, problem.upper)
-        dense = problem.n_vars <= DENSE_MAX_INTERVALS or not _sparse_eligible(problem)
-        sens = None if dense else PeakSensitivity(problem.q_via, problem.degree)
+        dense = problem.rest_to_rest and (
+            problem.n_vars <= DENSE_MAX_INTERVALS or not sparse_eligible(problem))
+        sens = None if dense else PeakSensitivity(
+            problem.q_via, problem.degree, problem.boundary)
         run = _dense if dense else sparse_sqp
         limit = max_iter if max_iter is not None else 200
         status, message, nit = run(tracker, sens, start, limit, ftol)
         if dense and status != Status.CONVERGED and max_iter is None and (
-            _sparse_eligible(problem) and tracker.best_x is not None
+            sparse_eligible(problem) and tracker.best_x is not None
         ):
             # SLSQP stalls where a row's own peak jumps between two local maxima; the
             # sparse path has one row per local maximum: it finishes from the best point.

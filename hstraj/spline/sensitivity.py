@@ -32,7 +32,6 @@ O(m S), plus O(rows x window) for the entries: linear in m.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +40,7 @@ import scipy.sparse
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.spline.hermite import _boundary_arrays
+from hstraj.spline.local_maxima import basis, derivative, horner, local_maxima, maximiser, refined
 from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
@@ -67,8 +67,6 @@ _HERMITE = {
 # Starting stride (segments per column group) of the grouped sensitivities: enough for
 # rtol=1e-10 at the decay rates of equal intervals; doubled when the check fails.
 _START_STRIDE = {5: 64, 3: 32}
-_NEWTON_STARTS = 9
-_NEWTON_STEPS = 12
 
 
 @dataclass(frozen=True)
@@ -197,65 +195,6 @@ class PeakSensitivity:
             cols += [h * vel[seg + 1, joint]]
         return np.stack(cols, axis=1)  # (R, 4 or 6)
 
-    @staticmethod
-    def _basis(tau: FloatArray, order: int, p: int) -> FloatArray:
-        """Row vectors of d^order/dtau^order of tau^k, k = 0..p, at tau (R,): (R, p + 1)."""
-        out = np.zeros((tau.size, p + 1))
-        for k in range(order, p + 1):
-            out[:, k] = math.factorial(k) / math.factorial(k - order) * tau ** (k - order)
-        return out
-
-    @staticmethod
-    def _derivative(coef: FloatArray, order: int) -> FloatArray:
-        """Power coefficients (R, p + 1 - order) of the order-th tau-derivative."""
-        p = coef.shape[1] - 1
-        if order > p:
-            return np.zeros((coef.shape[0], 1))
-        k = np.arange(order, p + 1)
-        fall = np.array([math.factorial(i) / math.factorial(i - order) for i in k])
-        return coef[:, order:] * fall
-
-    @staticmethod
-    def _horner(coef: FloatArray, tau: FloatArray) -> FloatArray:
-        """sum_k coef[:, k] tau^k for tau (R, S): (R, S)."""
-        val = np.repeat(coef[:, -1:], tau.shape[1], axis=1)
-        for k in range(coef.shape[1] - 2, -1, -1):
-            val *= tau
-            val += coef[:, k : k + 1]
-        return val
-
-    def _maximiser(self, coef: FloatArray, order: int) -> FloatArray:
-        """Tau in [0, 1] maximising |d^order/dtau^order poly| for power coefficients (R, p+1).
-
-        Newton on the next derivative from evenly spaced starts (each converges to a nearby
-        critical point or is clipped to an end), then the best of those points and the ends.
-        """
-        f0, f1, f2 = (self._derivative(coef, order + i) for i in range(3))
-        tau = np.tile(np.linspace(0.0, 1.0, _NEWTON_STARTS), (coef.shape[0], 1))
-        if order < self.degree:
-            for _ in range(_NEWTON_STEPS):
-                d1, d2 = self._horner(f1, tau), self._horner(f2, tau)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    step = d1 / d2
-                step[~np.isfinite(step)] = 0.0
-                tau -= step
-                np.clip(tau, 0.0, 1.0, out=tau)
-        tau = np.concatenate([tau, np.zeros_like(tau[:, :1]), np.ones_like(tau[:, :1])], axis=1)
-        val = np.abs(self._horner(f0, tau))
-        return tau[np.arange(tau.shape[0]), np.argmax(val, axis=1)]
-
-    def _refined(self, coef: FloatArray, order: int, tau: FloatArray) -> FloatArray:
-        """Interior tau (R,) moved by Newton on the next derivative; ends stay ends."""
-        f1, f2 = (self._derivative(coef, order + i) for i in (1, 2))
-        inner = (tau > 0.0) & (tau < 1.0)
-        t = tau[:, None].copy()
-        for _ in range(3):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                step = self._horner(f1, t) / self._horner(f2, t)
-            step[~np.isfinite(step)] = 0.0
-            t = np.clip(t - step, 0.0, 1.0)
-        return np.where(inner, t[:, 0], tau)
-
     def row_peaks(
         self, dt: ArrayLike, segment: ArrayLike, joint: ArrayLike, order: ArrayLike,
         tau: ArrayLike,
@@ -282,10 +221,9 @@ class PeakSensitivity:
             if sel.size == 0:
                 continue
             c = coef[sel]
-            if r < self.degree:
-                tau[sel] = self._refined(c, r, tau[sel])
-            f0 = self._derivative(c, r)
-            peak[sel] = np.abs(self._horner(f0, tau[sel, None])[:, 0]) / dt[seg[sel]] ** r
+            tau[sel] = refined(c, r, tau[sel])
+            f0 = derivative(c, r)
+            peak[sel] = np.abs(horner(f0, tau[sel, None])[:, 0]) / dt[seg[sel]] ** r
         return peak, tau
 
     def extrema(
@@ -319,35 +257,10 @@ class PeakSensitivity:
             idx = np.flatnonzero(order == r)
             if idx.size == 0:
                 continue
-            c = coef[idx]
-            f0, f1, f2 = (self._derivative(c, r + i) for i in range(3))
-            tau = np.tile(np.linspace(0.0, 1.0, _NEWTON_STARTS), (idx.size, 1))
-            if r < self.degree:
-                for _ in range(_NEWTON_STEPS):
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        step = self._horner(f1, tau) / self._horner(f2, tau)
-                    step[~np.isfinite(step)] = 0.0
-                    tau -= step
-                    np.clip(tau, 0.0, 1.0, out=tau)
-                v0, v1, v2 = (self._horner(f, tau) for f in (f0, f1, f2))
-                scale = np.abs(f1).sum(axis=1, keepdims=True)
-                # Interior local maxima of |f|: f' = 0 (converged) and f f'' < 0.
-                keep = (tau > 0.0) & (tau < 1.0) & (np.abs(v1) <= 1e-9 * scale) & (v0 * v2 < 0)
-            else:
-                keep = np.zeros(tau.shape, dtype=bool)
-            tau = np.where(keep, tau, -1.0)
-            tau = np.concatenate([tau, np.zeros((idx.size, 1)), np.ones((idx.size, 1))], axis=1)
-            tau.sort(axis=1)
-            # Distinct points only (several starts converge to the same root).
-            dup = np.zeros(tau.shape, dtype=bool)
-            dup[:, 1:] = np.diff(tau, axis=1) <= 1e-9
-            ok = (tau >= 0.0) & ~dup
-            rr, kk = np.nonzero(ok)
-            t = tau[rr, kk]
-            vals = np.abs(self._horner(f0[rr], t[:, None])[:, 0]) / dt[seg[idx[rr]]] ** r
+            rr, t, val = local_maxima(coef[idx], r)
             out_row.append(idx[rr])
             out_tau.append(t)
-            out_val.append(vals)
+            out_val.append(np.abs(val) / dt[seg[idx[rr]]] ** r)
         if not out_row:
             return np.zeros(0, np.intp), np.zeros(0), np.zeros(0)
         return np.concatenate(out_row), np.concatenate(out_tau), np.concatenate(out_val)
@@ -424,10 +337,10 @@ class PeakSensitivity:
             sel = order == r
             if np.any(sel):
                 if not given:
-                    tau[sel] = self._maximiser(coef[sel], r)
-                elif refine and r < p:
-                    tau[sel] = self._refined(coef[sel], r, tau[sel])
-                w[sel] = self._basis(tau[sel], r, p) @ table.T
+                    tau[sel] = maximiser(coef[sel], r)
+                elif refine:
+                    tau[sel] = refined(coef[sel], r, tau[sel])
+                w[sel] = basis(tau[sel], r, p) @ table.T
         h = dt[seg]
         hr = h ** (-order.astype(float))
         signed = hr * np.einsum("rk,rk->r", w, data)
