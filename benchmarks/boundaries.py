@@ -99,9 +99,15 @@ def _checked(problem: TimingProblem, opt: Any, wall: float) -> dict[str, Any]:
     spline = interpolate(problem.q_via, dt, problem.degree, problem.boundary,
                          extra_knots=problem.extra_knots)
     check = verdict(problem.constraint_list, spline_segments(spline))
-    return {"wall_time": wall, "nit": int(opt.nit), "nfev": int(opt.nfev),
+    # A run stopped by its budget inside tsqp does not count its iterations (nit 0): None.
+    nit = int(opt.nit) if opt.nit or "used up" not in str(opt.message) else None
+    return {"wall_time": wall, "nit": nit, "nfev": int(opt.nfev),
             "total_time": float(spline.duration), "feasible": bool(check.feasible),
             "message": str(opt.message)}
+
+
+def _it(run: dict[str, Any]) -> str:
+    return "-" if run["nit"] is None else str(run["nit"])
 
 
 def _markdown(data: dict[str, Any]) -> str:
@@ -109,8 +115,8 @@ def _markdown(data: dict[str, Any]) -> str:
     for r in data["runs"]:
         o, n = r["old"], r["new"]
         rows.append([
-            r["n_via"], r["form"], C.fmt(o["wall_time"], 2), o["nit"], C.fmt(o["total_time"], 6),
-            "yes" if o["feasible"] else "NO", C.fmt(n["wall_time"], 2), n["nit"],
+            r["n_via"], r["form"], C.fmt(o["wall_time"], 2), _it(o), C.fmt(o["total_time"], 6),
+            "yes" if o["feasible"] else "NO", C.fmt(n["wall_time"], 2), _it(n),
             C.fmt(n["total_time"], 6), "yes" if n["feasible"] else "NO",
             f"{o['wall_time'] / n['wall_time']:.1f}",
             f"{n['total_time'] / o['total_time'] - 1:+.1e}", o["message"], n["message"],
@@ -149,8 +155,8 @@ def main(argv: list[str] | None = None) -> int:
             data["runs"].append(row)
             if not args.quiet:
                 o, n = row["old"], row["new"]
-                print(f"{n_via:5d} {form:20s} old {o['wall_time']:7.2f} s it {o['nit']:4d} "
-                      f"T {o['total_time']:.6f} | new {n['wall_time']:6.2f} s it {n['nit']:3d} "
+                print(f"{n_via:5d} {form:20s} old {o['wall_time']:7.2f} s it {_it(o):>4s} "
+                      f"T {o['total_time']:.6f} | new {n['wall_time']:6.2f} s it {_it(n):>3s} "
                       f"T {n['total_time']:.6f} ({n['total_time'] / o['total_time'] - 1:+.1e})",
                       flush=True)
     C.write_results(data, _markdown(data), args.out, "boundaries", quiet=args.quiet)

@@ -13,16 +13,18 @@ from hstraj.optimize import curvature
 from hstraj.optimize.base import Status
 from hstraj.optimize.curvature import banded_hessian
 from hstraj.optimize.tsqp import time_scaled_sqp
-from hstraj.spline.sensitivity import PeakSensitivity
+from hstraj.spline.endknot_sensitivity import sensitivity_for
 from hstraj.timing.limits import Limits
 from hstraj.timing.problem import TimingProblem
 
 
-def _walk(rng: np.random.Generator, n_via: int, degree: int) -> TimingProblem:
+def _walk(
+    rng: np.random.Generator, n_via: int, degree: int, extra_knots: bool = False
+) -> TimingProblem:
     """A random UR5-like joint walk with the long-paths issue's limits."""
     q = np.radians(np.clip(np.cumsum(rng.uniform(-25, 25, (n_via, 6)), axis=0), -170, 170))
     lim = Limits(np.radians([180.0] * 6), np.radians([300.0] * 6), np.radians([1500.0] * 6))
-    return TimingProblem(q, lim, degree)
+    return TimingProblem(q, lim, degree, extra_knots=extra_knots)
 
 
 def test_qp_matches_an_independent_solver(rng: np.random.Generator) -> None:
@@ -66,13 +68,16 @@ def test_window_max() -> None:
     np.testing.assert_array_equal(np.flatnonzero(out == 2.0), np.arange(5 - 3, 5 + 4))
 
 
-@pytest.mark.parametrize("degree", [3, 5])
-def test_the_hessian_band_is_checked_not_assumed(rng: np.random.Generator, degree: int) -> None:
+@pytest.mark.parametrize("degree,extra_knots", [(3, False), (5, False), (3, True)])
+def test_the_hessian_band_is_checked_not_assumed(
+    rng: np.random.Generator, degree: int, extra_knots: bool
+) -> None:
     """The grouped Hessian of a real Lagrangian (the active rows of a 40-interval walk)
     against dense central differences of the same exact gradient: within 1 % of its largest
-    entry with `curvature.GROUPS` (11), and worse with the 7 groups used before."""
-    problem = _walk(rng, 41, degree)
-    sens = PeakSensitivity(problem.q_via, degree)
+    entry with `curvature.GROUPS` (11), and worse with the 7 groups used before (the
+    end-knot cubic's too)."""
+    problem = _walk(rng, 41, degree, extra_knots)
+    sens = sensitivity_for(problem.q_via, degree, None, extra_knots)
     x = tsqp.saturate(lambda d: problem.segment_ratios(d)[0], problem.lower, sweeps=8)
     limits = tsqp._derivative_limits(problem)
     r = problem.segment_ratios(x[None, :])[0][0]
@@ -130,13 +135,14 @@ def test_a_failing_qp_shrinks_the_region_and_then_gives_up(
     assert again.fun == pytest.approx(clean.fun, rel=1e-9)
 
 
-@pytest.mark.parametrize("degree", [3, 5])
-def test_converges_in_few_iterations_on_a_long_walk(rng: np.random.Generator, degree: int
-                                                    ) -> None:
+@pytest.mark.parametrize("degree,extra_knots", [(3, False), (5, False), (3, True)])
+def test_converges_in_few_iterations_on_a_long_walk(
+    rng: np.random.Generator, degree: int, extra_knots: bool
+) -> None:
     """300 via points: converged (not stopped by the iteration limit) in at most 60
     iterations, feasible, and no better timing within 1e-6 among the uniformly shrunk
     answer's neighbours: shrinking every interval by 1e-6 breaks a limit."""
-    problem = _walk(rng, 300, degree)
+    problem = _walk(rng, 300, degree, extra_knots)
     res = time_scaled_sqp(problem)
     assert res.status == Status.CONVERGED, res.message
     assert res.nit <= 60

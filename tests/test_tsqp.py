@@ -13,6 +13,7 @@ from hstraj.errors import PlanningError
 from hstraj.io.case import bundled_case_path, load_case
 from hstraj.optimize.base import Status
 from hstraj.optimize.tsqp import saturate, time_scaled_sqp
+from hstraj.timing.constraints import AccelerationLimit, VelocityLimit
 from hstraj.timing.limits import Boundary, Limits
 from hstraj.timing.problem import TimingProblem
 
@@ -103,31 +104,37 @@ def test_saturate_improves_on_the_scaled_start(case) -> None:
     assert problem.evaluate(sat[None, :] * (1 + 1e-9), scaled=False).feasible[0]
 
 
+class _OwnVelocityLimit(VelocityLimit):
+    """A user's constraint (the same numbers), which the analytic Jacobians do not know."""
+
+
 def test_refuses_moving_boundaries_it_has_no_jacobians_for() -> None:
-    """The end-knot cubic (its own spline) with non-zero end velocities: no sensitivities."""
+    """A user constraint with non-zero end velocities: nothing to differentiate, no scaling."""
     q = np.array([[0.0, 0.0], [0.5, -0.3], [1.0, 0.2], [0.4, 0.9]])
-    lim = Limits(np.ones(2), np.full(2, 2.0), np.full(2, 10.0))
+    own = [_OwnVelocityLimit(np.ones(2)), AccelerationLimit(np.full(2, 2.0))]
     b = Boundary(np.full(2, 0.1), np.zeros(2))
-    problem = TimingProblem(q, lim, 3, b, limit_mode="penalty", extra_knots=True)
+    problem = TimingProblem(q, own, 5, b, limit_mode="penalty")
     with pytest.raises(PlanningError, match="rest-to-rest"):
         time_scaled_sqp(problem)
 
 
 def _moving_problem(
-    rng: np.random.Generator, n_via: int, n: int, degree: int
+    rng: np.random.Generator, n_via: int, n: int, degree: int, extra_knots: bool = False
 ) -> TimingProblem:
-    """A random walk with non-zero end velocities (and accelerations, quintic)."""
+    """A random walk with non-zero end velocities (and accelerations: quintic, end knots)."""
     q = np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
     v, a = rng.uniform(0.5, 2, n), rng.uniform(0.5, 3, n)
     lim = Limits(v, a, rng.uniform(1, 10, n))
     v0, v1 = rng.uniform(-0.4, 0.4, (2, n)) * v
-    a0, a1 = rng.uniform(-0.4, 0.4, (2, n)) * a if degree == 5 else np.zeros((2, n))
-    return TimingProblem(q, lim, degree, Boundary(v0, v1, a0, a1), limit_mode="penalty")
+    a0, a1 = (rng.uniform(-0.4, 0.4, (2, n)) * a if degree == 5 or extra_knots
+              else np.zeros((2, n)))
+    return TimingProblem(q, lim, degree, Boundary(v0, v1, a0, a1), limit_mode="penalty",
+                         extra_knots=extra_knots)
 
 
-@pytest.mark.parametrize("degree", [3, 5])
+@pytest.mark.parametrize("degree,extra_knots", [(3, False), (5, False), (3, True)])
 def test_moving_boundaries_match_a_many_start_reference(
-    rng: np.random.Generator, degree: int
+    rng: np.random.Generator, degree: int, extra_knots: bool
 ) -> None:
     """Non-zero end velocities (and accelerations, quintic): nothing is time-scaled, the
     sparse SQP runs; it ends within the limits by the exact check, the boundary met, and
@@ -136,7 +143,7 @@ def test_moving_boundaries_match_a_many_start_reference(
     from hstraj.methods import solve
 
     for n_via in (3, 7):
-        problem = _moving_problem(rng, n_via, 2, degree)
+        problem = _moving_problem(rng, n_via, 2, degree, extra_knots)
         res = time_scaled_sqp(problem)
         assert res.success and "SQP:" in res.message and "SLSQP" not in res.message
         best = np.inf
@@ -153,6 +160,31 @@ def test_moving_boundaries_match_a_many_start_reference(
         b = problem.boundary
         ends = plan.trajectory(np.array([0.0, plan.total_time]), 1)
         np.testing.assert_allclose(ends, [b.start_velocity, b.end_velocity], atol=1e-9)
+        if degree == 5 or extra_knots:
+            ends = plan.trajectory(np.array([0.0, plan.total_time]), 2)
+            np.testing.assert_allclose(ends, [b.start_acceleration, b.end_acceleration],
+                                       atol=1e-9)
+
+
+def test_end_knot_cubic_long_path_matches_the_dense_route(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The end-knot cubic rest to rest above 10 intervals: the sparse SQP (its exact
+    Jacobians) ends where SLSQP on dense finite differences ends (the route before), or
+    lower, feasible by the exact check."""
+    from hstraj.methods import solve
+
+    q = np.radians(np.clip(np.cumsum(rng.uniform(-25, 25, (24, 4)), axis=0), -170, 170))
+    lim = Limits(np.radians([180.0] * 4), np.radians([300.0] * 4), np.radians([1500.0] * 4))
+    sparse = time_scaled_sqp(TimingProblem(q, lim, 3, extra_knots=True))
+    assert "SQP:" in sparse.message and "SLSQP" not in sparse.message
+    plan = solve(TimingProblem(q, lim, 3, extra_knots=True), "tsqp")
+    assert plan.feasible and plan.total_time == pytest.approx(sparse.fun, rel=1e-12)
+    monkeypatch.setattr(tsqp, "sparse_eligible", lambda _: False)
+    dense = time_scaled_sqp(TimingProblem(q, lim, 3, extra_knots=True))
+    assert "SLSQP" in dense.message
+    assert sparse.fun <= dense.fun * (1 + 1e-6)
+    assert sparse.fun >= dense.fun * (1 - 1e-6)  # the same optimum (measured: 3e-8 lower)
 
 
 def _ur5_like_walk(rng: np.random.Generator, n_via: int, degree: int) -> TimingProblem:

@@ -10,7 +10,8 @@ over every segment). This solver removes both causes:
 
 - **A quadratic model.** Each subproblem is the QP
   ``min 1'd + d'Hd/2 s.t. rho + J d <= 1 (+ slack on rows violated now), |d_k| <= r x_k``,
-  with the exact sparse Jacobian J (`hstraj.spline.sensitivity.PeakSensitivity`) and the
+  with the exact sparse Jacobian J (`hstraj.spline.sensitivity.PeakSensitivity`, or the
+  end-knot cubic's `hstraj.spline.endknot_sensitivity.EndKnotSensitivity`) and the
   banded Lagrangian Hessian ``H = sum lambda_i Hess rho_i`` from grouped differences of an
   exact adjoint gradient (`hstraj.optimize.curvature.banded_hessian`), at the previous QP's
   multipliers; solved by PIQP, a sparse interior-point QP solver, in O(m) per iteration.
@@ -41,10 +42,10 @@ from numpy.typing import NDArray
 
 from hstraj.optimize import curvature
 from hstraj.optimize.base import Status
-from hstraj.spline.sensitivity import PeakSensitivity
 
 if TYPE_CHECKING:
     from hstraj.optimize.tsqp import _Tracker
+    from hstraj.spline.endknot_sensitivity import Sensitivity
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -81,7 +82,7 @@ def _window_max(a: FloatArray) -> FloatArray:
 
 
 def _rows(
-    tracker: _Tracker, sens: PeakSensitivity, x: FloatArray, r: FloatArray,
+    tracker: _Tracker, sens: Sensitivity, x: FloatArray, r: FloatArray,
     threshold: FloatArray,
 ) -> tuple[IntArray, IntArray, IntArray, FloatArray, FloatArray, scipy.sparse.csc_matrix]:
     """Every local maximum above its segment's threshold, its rho and its Jacobian row.
@@ -160,7 +161,7 @@ def _merit(x: FloatArray, r: FloatArray, mu: float) -> float:
 
 
 def sparse_sqp(  # noqa: C901  (one loop: model, step, correction, judgement)
-    tracker: _Tracker, sens: PeakSensitivity | None, start: FloatArray, max_iter: int,
+    tracker: _Tracker, sens: Sensitivity | None, start: FloatArray, max_iter: int,
     ftol: float,
 ) -> tuple[Status, str, int]:
     """Trust-region Sl1QP from a feasible start; the tracker keeps the best timing seen.
@@ -272,7 +273,7 @@ def sparse_sqp(  # noqa: C901  (one loop: model, step, correction, judgement)
 
 
 def _lagrangian_hessian(
-    tracker: _Tracker, sens: PeakSensitivity, x: FloatArray, lam: FloatArray,
+    tracker: _Tracker, sens: Sensitivity, x: FloatArray, lam: FloatArray,
     rows: tuple[IntArray, IntArray, IntArray, FloatArray],
 ) -> scipy.sparse.csc_matrix:
     """Banded Hessian of ``sum lambda_i rho_i`` at x over the rows with a positive lambda."""

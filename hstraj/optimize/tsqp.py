@@ -12,7 +12,8 @@ method makes the same idea fast and keeps it fast as the path grows:
    ``rho = (peak / limit) ** (1 / k) <= 1`` for velocity (k = 1), acceleration (2) and jerk
    (3) of every joint on every segment: each is homogeneous of degree -1 under time
    scaling, so nearly linear in 1/dt, and smooth while its maximiser stays put.
-3. **Exact sparse Jacobians** (`hstraj.spline.sensitivity.PeakSensitivity`): implicit
+3. **Exact sparse Jacobians** (`hstraj.spline.sensitivity.PeakSensitivity`; the end-knot
+   cubic's in `hstraj.spline.endknot_sensitivity`): implicit
    differentiation of the banded spline system and the envelope theorem at every peak,
    with column-grouped solves whose bandwidth is checked; O(m) per Jacobian.
 4. **A subproblem that stays cheap as m grows.** Up to `DENSE_MAX_INTERVALS` intervals,
@@ -46,7 +47,7 @@ from hstraj.errors import PlanningError
 from hstraj.optimize.base import Status, StopRun, Tracker
 from hstraj.optimize.slsqp_rows import dense as _dense
 from hstraj.optimize.sparse_sqp import sparse_sqp
-from hstraj.spline.sensitivity import PeakSensitivity
+from hstraj.spline.endknot_sensitivity import Sensitivity, sensitivity_for
 from hstraj.timing.constraints import (
     AccelerationLimit,
     JerkLimit,
@@ -167,7 +168,7 @@ class _Tracker(Tracker):
                                                       nfev=self.nfev))
 
     def row_jacobian(
-        self, sens: PeakSensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
+        self, sens: Sensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
         order: IntArray, tau: FloatArray,
     ) -> tuple[FloatArray, scipy.sparse.csr_matrix]:
         """Rho and d rho / d dt (R, m) of the rows (segment, joint, order 1..3), counted.
@@ -185,7 +186,7 @@ class _Tracker(Tracker):
 
 
     def row_ratios(
-        self, sens: PeakSensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
+        self, sens: Sensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
         order: IntArray, tau: FloatArray,
     ) -> FloatArray:
         """Rho (R,) of the rows at the local maxima near tau, counted as one evaluation."""
@@ -206,16 +207,19 @@ def _derivative_limits(problem: TimingProblem) -> FloatArray:
 def sparse_eligible(problem: TimingProblem) -> bool:
     """Whether the analytic Jacobians cover every constraint of the problem.
 
-    They do for the built-in kinematic limits and the position range, on the quintic or the
-    paper's cubic, with any boundary the form honours (`PeakSensitivity` takes it), without
-    the extra end knots (another spline); a torque or user constraint takes the dense path
-    (rest to rest; `hstraj.solve` runs the paper's SQP otherwise).
+    They do for the built-in kinematic limits and the position range, on the quintic, the
+    paper's cubic and the end-knot cubic, with any boundary the form honours
+    (`PeakSensitivity`, `EndKnotSensitivity`); a torque or user constraint takes the dense
+    path (rest to rest; `hstraj.solve` runs the paper's SQP otherwise).
     """
     builtin = (VelocityLimit, AccelerationLimit, JerkLimit, PositionRange)
-    return (
-        problem.degree in (3, 5) and not problem.extra_knots
-        and all(type(c) in builtin for c in problem.constraint_list)
-    )
+    return problem.degree in (3, 5) and all(
+        type(c) in builtin for c in problem.constraint_list)
+
+
+def _sensitivity(problem: TimingProblem) -> Sensitivity:
+    return sensitivity_for(problem.q_via, problem.degree, problem.boundary,
+                           problem.extra_knots)
 
 
 def saturate(
@@ -297,7 +301,7 @@ def time_scaled_sqp(
     if not (problem.rest_to_rest or sparse_eligible(problem)):
         raise PlanningError(
             "time_scaled_sqp needs rest-to-rest boundaries for this problem (a torque or "
-            "user constraint, or the end-knot cubic); use method='sqp'"
+            "user constraint); use method='sqp'"
         )
     tracker = _Tracker(problem, max_evals, stop_below, callback)
     status, message, nit = Status.CONVERGED, "", 0
@@ -318,8 +322,7 @@ def time_scaled_sqp(
                         problem.lower, problem.upper)
         dense = problem.rest_to_rest and (
             problem.n_vars <= DENSE_MAX_INTERVALS or not sparse_eligible(problem))
-        sens = None if dense else PeakSensitivity(
-            problem.q_via, problem.degree, problem.boundary)
+        sens = None if dense else _sensitivity(problem)
         run = _dense if dense else sparse_sqp
         limit = max_iter if max_iter is not None else 200
         status, message, nit = run(tracker, sens, start, limit, ftol)
@@ -328,7 +331,7 @@ def time_scaled_sqp(
         ):
             # SLSQP stalls where a row's own peak jumps between two local maxima; the
             # sparse path has one row per local maximum: it finishes from the best point.
-            sens = PeakSensitivity(problem.q_via, problem.degree)
+            sens = _sensitivity(problem)
             status, more, it = sparse_sqp(tracker, sens, tracker.best_x.copy(), 200, ftol)
             message, nit = f"{message}; then {more}", nit + it
         message = f"tsqp: {message}"  # what ran is tsqp; SLSQP / SQP is its inner solver
