@@ -99,8 +99,9 @@ def _checked(problem: TimingProblem, opt: Any, wall: float) -> dict[str, Any]:
     spline = interpolate(problem.q_via, dt, problem.degree, problem.boundary,
                          extra_knots=problem.extra_knots)
     check = verdict(problem.constraint_list, spline_segments(spline))
-    # A run stopped by its budget inside tsqp does not count its iterations (nit 0): None.
-    nit = int(opt.nit) if opt.nit or "used up" not in str(opt.message) else None
+    # tsqp stopped by its budget or time limit does not count its iterations (nit 0): None.
+    stopped = "used up" in str(opt.message) or "stopped" in str(opt.message)
+    nit = int(opt.nit) if opt.nit or not stopped else None
     return {"wall_time": wall, "nit": nit, "nfev": int(opt.nfev),
             "total_time": float(spline.duration), "feasible": bool(check.feasible),
             "message": str(opt.message)}
