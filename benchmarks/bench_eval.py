@@ -8,7 +8,10 @@ For each case and spline degree this measures, per candidate, in one run:
   range included): the compiled kernel (numba, ``hstraj.spline.compiled``) behind one
   Python call;
 - ``batched``: ``PeakEvaluator.peaks_batch(dt)`` on 64 candidates, divided by 64 (one
-  compiled call for the batch).
+  compiled call for the batch);
+- ``single_jit``, ``batched_jit``: the same with the kernels compiled by numba on first use
+  (``hstraj.spline.compiled.jit_entry_points``) instead of the module built at install
+  (``hstraj.spline.aot``), when that module is there: the two machine codes side by side.
 
 The kernels are compiled (or loaded from numba's cache) before any timing.
 
@@ -45,6 +48,7 @@ import numpy as np
 import scipy
 from scipy.interpolate import make_interp_spline
 
+from hstraj.spline import compiled
 from hstraj.spline.evaluator import PeakEvaluator
 
 if sys.version_info >= (3, 11):
@@ -141,18 +145,38 @@ def measure(q: np.ndarray, cands: np.ndarray, degree: int, repeats: int) -> dict
             if np.any(exact < s * (1 - 1e-12)):
                 raise SystemExit(f"exact {key} below a sample: a bug")
             shortfall = max(shortfall, float(np.max(1.0 - s / exact)))
+    def jit(timing: Callable[[], float]) -> float:
+        """A timing with numba's kernels (compiled on first use) in place of the prebuilt."""
+        saved = compiled.run_quintic, compiled.run_cubic
+        compiled.run_quintic, compiled.run_cubic = compiled.jit_entry_points()
+        try:
+            return timing()
+        finally:
+            compiled.run_quintic, compiled.run_cubic = saved
+
+    both = compiled.prebuilt()
     one_base(), one_single(), one_batch()  # warm-up
+    if both:
+        jit(lambda: (one_single(), one_batch(), 0.0)[-1])
     runs: dict[str, list[float]] = {"baseline": [], "single": [], "batched": []}
+    if both:
+        runs |= {"single_jit": [], "batched_jit": []}
     for _ in range(repeats):  # interleaved, so that each method sees the same load
         runs["baseline"].append(time_per_call(one_base, n_base))
         runs["single"].append(time_per_call(one_single, len(single_c)))
         runs["batched"].append(time_per_call(one_batch, 3) / len(cands))
+        if both:
+            runs["single_jit"].append(jit(lambda: time_per_call(one_single, len(single_c))))
+            runs["batched_jit"].append(jit(lambda: time_per_call(one_batch, 3)) / len(cands))
     out: dict[str, Any] = {"n_via": int(q.shape[0]), "n_joints": int(q.shape[1])}
     for name, vals in runs.items():
         out[f"{name}_us"] = 1e6 * min(vals)
         out[f"{name}_us_median"] = 1e6 * float(np.median(vals))
     out["single_speedup"] = out["baseline_us"] / out["single_us"]
     out["batched_speedup"] = out["baseline_us"] / out["batched_us"]
+    if both:  # > 1: the prebuilt kernels are slower than numba's
+        out["prebuilt_over_jit_single"] = out["single_us"] / out["single_jit_us"]
+        out["prebuilt_over_jit_batched"] = out["batched_us"] / out["batched_jit_us"]
     out["sampling_shortfall_max"] = shortfall  # how far 6000 samples fell below the exact peak
     return out
 
@@ -186,15 +210,20 @@ def markdown(record: dict[str, Any], rows: list[tuple[int, str, dict[str, Any]]]
         f"{m['load_average_at_start']}), Python {m['python']}, numpy {m['numpy']}, scipy "
         f"{m['scipy']}, numba {m['numba']}.",
         "",
+        f"Kernels: {record['kernels']}.",
+        "",
         "| degree | case | via points | baseline [us] | one candidate [us] | x baseline | "
-        "batch of 64, per candidate [us] | x baseline | sampling shortfall |",
-        "|---:|:---|---:|---:|---:|---:|---:|---:|---:|",
+        "batch of 64, per candidate [us] | x baseline | sampling shortfall | prebuilt / "
+        "numba's: one, batch |",
+        "|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for degree, name, r in rows:
+        versus = (f"{r['prebuilt_over_jit_single']:.2f}, {r['prebuilt_over_jit_batched']:.2f}"
+                  if "prebuilt_over_jit_single" in r else "-")
         lines.append(
             f"| {degree} | {name} | {r['n_via']} | {r['baseline_us']:.0f} | "
             f"{r['single_us']:.1f} | {r['single_speedup']:.0f} | {r['batched_us']:.2f} | "
-            f"{r['batched_speedup']:.0f} | {r['sampling_shortfall_max']:.1e} |"
+            f"{r['batched_speedup']:.0f} | {r['sampling_shortfall_max']:.1e} | {versus} |"
         )
     for degree in (5, 3):
         g = record["results"].get(f"degree_{degree}", {}).get("cost_growth_exponent_20_to_200")
@@ -222,6 +251,8 @@ def main(argv: list[str] | None = None) -> int:
         f"PeakEvaluator.peaks_batch on {BATCH} candidates / {BATCH}. Minimum over "
         f"{repeats} interleaved repeats (median also given).",
         "machine": machine_info(),
+        "kernels": "built at install (hstraj.spline.aot), beside numba's compiled on first use"
+        if compiled.prebuilt() else "compiled by numba on first use (no prebuilt module)",
         "results": {},
     }
     rows = []

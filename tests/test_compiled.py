@@ -1,7 +1,8 @@
 """Tests of hstraj.spline.compiled: the two versions of run_cubic and which one a plan compiles.
 
 `run_cubic` compiles one version per solve (the paper's cubic, the end-knot cubic), and
-peaks of given coefficients run on whichever the process has. References: the other
+peaks of given coefficients run on whichever the process has (compiled on first use,
+``HSTRAJ_KERNELS=jit``: the prebuilt module has both, `tests/test_aot.py`). References: the other
 version on the same coefficients (no solve runs, so they must agree bit for bit), numpy's
 polynomials for the peaks themselves, and the version list of a fresh interpreter.
 """
@@ -59,12 +60,12 @@ q = np.array([[0.0, 1.0], [0.5, -0.2], [1.2, 0.3], [0.4, 0.9]])
 dt = np.array([0.6, 0.9, 0.7])
 traj = interpolate(q, dt, degree=3, extra_knots=sys.argv[1] == "endknot")
 traj.peaks()  # given coefficients, after the solve
-print(json.dumps([str(sig[-2]) for sig in compiled.run_cubic.signatures]))
+print(json.dumps([str(sig[-2]) for sig in compiled.jit_entry_points()[1].signatures]))
 """
 
 
 def _versions(tmp_path: Path, form: str) -> list[str]:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / form),
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / form), HSTRAJ_KERNELS="jit",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run([sys.executable, "-c", PROBE, form], env=env, capture_output=True,
                           text=True, timeout=300, check=False)

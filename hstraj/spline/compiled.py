@@ -1,15 +1,16 @@
 """The compiled entry points: spline solve and exact peaks of a batch of candidates.
 
-One function per spline degree (`run_quintic`, `run_cubic`) loops over the candidates of a
-batch in compiled code: it solves the candidate's spline (`hstraj.spline.hermite`,
+One function per spline degree (`quintic_batch`, `cubic_batch`) loops over the candidates of
+a batch in compiled code: it solves the candidate's spline (`hstraj.spline.hermite`,
 `hstraj.spline.endknots`), or reads given coefficients, then runs the peak kernels
 (`hstraj.spline.kernels`) on every joint and segment and writes the peaks into arrays the
-caller allocated. Two entry points rather than one per use keep the first run's compilation
-short (each compiles for float64 C-contiguous arrays; the default quintic plan compiles
-`run_quintic` alone, a cubic plan one version of `run_cubic`, with its own cubic's solve
-only), and every caller — the optimizers' `PeakEvaluator`, the
-coefficients of a built trajectory, peaks of given coefficients — shares the same machine
-code, so their numbers agree bit for bit.
+caller allocated. The callers call `run_quintic` and `run_cubic`: the machine code that
+``pip install`` built ahead of time (`hstraj.spline.aot`), or, where that module is missing
+or out of date, the same two functions compiled by numba on first use (`jit_entry_points`;
+the default quintic plan then compiles `quintic_batch` alone, a cubic plan one version of
+`cubic_batch`, with its own cubic's solve only). Every caller — the optimizers'
+`PeakEvaluator`, the coefficients of a built trajectory, peaks of given coefficients —
+shares the same machine code, so their numbers agree bit for bit.
 
 Failures are reported per candidate (``status``, ``estimate``) and turned into the
 `SplineError` messages here, in one place: a factorisation that fails (LAPACK's info
@@ -19,14 +20,15 @@ large, peaks that overflow.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
 import numpy as np
-from numba import types
 from numpy.typing import NDArray
 
 from hstraj.errors import SplineError
+from hstraj.spline import aot
 from hstraj.spline.endknots import _endknot_solve, _pieces_into
 from hstraj.spline.hermite import (
     _PIVOT_LIMIT,
@@ -36,7 +38,6 @@ from hstraj.spline.hermite import (
     _quintic_solve,
     _solve_message,
 )
-from hstraj.spline.jit import njit
 from hstraj.spline.kernels import _WORK, _cubic_segment, _quintic_segment
 
 FloatArray = NDArray[np.float64]
@@ -46,8 +47,7 @@ IntArray = NDArray[np.int64]
 SOLVE_FAILED, ILL_CONDITIONED, NOT_FINITE = 1, 2, 4
 
 
-@njit
-def run_quintic(
+def quintic_batch(
     kind: int, q: FloatArray, ends: FloatArray, zero_ends: bool, dt: FloatArray,
     cp: FloatArray, keep: bool, lo: FloatArray, hi: FloatArray, use_ends: bool,
     want_peaks: bool, out: FloatArray, seg: FloatArray, per_segment: bool, status: IntArray,
@@ -133,18 +133,17 @@ def run_quintic(
     return flags
 
 
-@njit
-def run_cubic(
+def cubic_batch(
     kind: int, q: FloatArray, ends: FloatArray, zero_ends: bool, dt: FloatArray,
     cp: FloatArray, keep: bool, lo: FloatArray, hi: FloatArray, use_ends: bool,
     want_peaks: bool, out: FloatArray, seg: FloatArray, per_segment: bool, status: IntArray,
     estimate: FloatArray, h: FloatArray, diag: FloatArray | None, work: FloatArray | None,
 ) -> int:
-    """`run_quintic` for cubics: kind 1 the paper's cubic, 2 the end-knot cubic, 0 given.
+    """`quintic_batch` for cubics: kind 1 the paper's cubic, 2 the end-knot cubic, 0 given.
 
     Kind 3 writes the end-knot cubic's pieces into h and nothing else. The end-knot cubic
     has m + 2 pieces: cp (4, n, B or 1, m + 2), seg (3, B, m + 2, n). Three arguments more
-    than `run_quintic`'s: h, the pieces (B, K) [s] (dt itself for kinds 0 and 1, written
+    than `quintic_batch`'s: h, the pieces (B, K) [s] (dt itself for kinds 0 and 1, written
     for kinds 2 and 3); diag, the paper cubic's scratch (2, max(m - 1, 1)), and work, the
     end-knot cubic's (5, 2 (K + 1)), one of them None. numba leaves out the branches under
     ``if x is not None`` where x is None, so the version for the paper's cubic (work None)
@@ -177,7 +176,7 @@ def run_cubic(
         if not want_peaks:
             continue
         col = b if lo.shape[1] > 1 else 0
-        for jj in range(n):  # as in run_quintic
+        for jj in range(n):  # as in quintic_batch
             plo, phi = (lo[jj, col], hi[jj, col]) if use_ends else (math.inf, -math.inf)
             vmax = amax = jmax = 0.0
             for i in range(kk):
@@ -206,6 +205,34 @@ def run_cubic(
                 status[b] = -1
                 flags |= NOT_FINITE
     return flags
+
+
+@functools.cache
+def jit_entry_points() -> tuple[Any, Any]:
+    """`quintic_batch` and `cubic_batch` compiled by numba on first use (its dispatchers)."""
+    from hstraj.spline.jit import njit
+
+    return njit(quintic_batch), njit(cubic_batch)
+
+
+# The entry points the callers use: the module built at install (`hstraj.spline.aot`) if it
+# matches this source, else numba's compilation on first use.
+_PREBUILT = aot.load()
+if _PREBUILT is None:
+    run_quintic, run_cubic = jit_entry_points()
+else:
+    run_quintic = aot.checked(_PREBUILT.run_quintic, aot.ENTRY_POINTS["run_quintic"])
+    _paper = aot.checked(_PREBUILT.run_cubic_paper, aot.ENTRY_POINTS["run_cubic_paper"])
+    _endknot = aot.checked(_PREBUILT.run_cubic_endknot, aot.ENTRY_POINTS["run_cubic_endknot"])
+
+    def run_cubic(*args: Any) -> int:
+        """`cubic_batch`'s two versions, prebuilt: the one whose scratch is given."""
+        return int(_endknot(*args) if args[-2] is None else _paper(*args))
+
+
+def prebuilt() -> bool:
+    """Whether the kernels run from the module built at install (else compiled on first use)."""
+    return _PREBUILT is not None
 
 
 def raise_for(
@@ -283,8 +310,9 @@ def _given_scratch() -> tuple[FloatArray | None, FloatArray | None]:
     peaks the built trajectory's coefficients, does not compile the end-knot version too.
     The end-knot version (the default cubic's) otherwise.
     """
-    versions: Any = run_cubic  # the numba dispatcher (typed as the Python function)
-    paper = [isinstance(sig[-2], types.Array) for sig in versions.signatures]
+    if _PREBUILT is not None:  # both versions are there
+        return None, _NO_WORK
+    paper = [str(sig[-2]) != "none" for sig in jit_entry_points()[1].signatures]
     return (_NO_DIAG, None) if paper and all(paper) else (None, _NO_WORK)
 
 

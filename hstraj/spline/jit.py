@@ -1,28 +1,33 @@
-"""numba, set up for hstraj's compiled kernels: a writable cache folder and one decorator.
+"""numba, set up for hstraj's compiled kernels: a writable cache folder and two decorators.
 
-The spline solves and peak kernels are compiled by numba on first use and cached on disk, so
-that only the first run on a machine pays the compilation (a few seconds) and later
-processes load the machine code in milliseconds. numba caches next to the source by
-default, which fails where the package is installed read-only (a system site-packages, a
-container image); hstraj therefore points ``NUMBA_CACHE_DIR`` at a per-user folder,
-``$XDG_CACHE_HOME/hstraj/numba`` or ``~/.cache/hstraj/numba``, before numba is imported,
-unless the user has set ``NUMBA_CACHE_DIR`` (their setting wins). If that folder cannot be
+``pip install`` builds the spline solves and peak kernels ahead of time
+(`hstraj.spline.aot`). Where that module is missing or out of date, they are compiled by
+numba on first use and cached on disk, so that only the first run on a machine pays the
+compilation (a few seconds) and later processes load the machine code in milliseconds.
+numba caches next to the source by default, which fails where the package is installed
+read-only (a system site-packages, a container image); hstraj therefore points
+``NUMBA_CACHE_DIR`` at a per-user folder, ``$XDG_CACHE_HOME/hstraj/numba`` or
+``~/.cache/hstraj/numba``, before numba is imported, unless the user has set
+``NUMBA_CACHE_DIR`` (their setting wins). If that folder cannot be
 written either, a folder in the system's temporary directory is used.
 
-Importing this module imports numba (a few hundred milliseconds); only the spline modules
-import it, so ``import hstraj`` and the command line's start-up stay light.
+numba itself is imported only when a kernel is compiled on first use (`njit`, a few hundred
+milliseconds): a process that runs the kernels built at install (`hstraj.spline.aot`) never
+imports it, nor does ``import hstraj`` or the command line's start-up.
 """
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import os
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar, cast
 
-__all__ = ["cache_dir", "helper", "njit"]
+__all__ = ["cache_dir", "helper", "njit", "scalar_passes"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -62,11 +67,20 @@ if "numba" in sys.modules:  # imported before hstraj: its configuration is read 
     if not _config.CACHE_DIR:
         _config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
-import llvmlite.binding  # noqa: E402
-import numba  # noqa: E402  (after the cache folder is set)
-import numba.core.codegen  # noqa: E402
-import numba.core.compiler  # noqa: E402
-import numba.extending  # noqa: E402
+_PENDING: list[Callable[..., Any]] = []  # helpers not yet registered with numba
+_ready = False  # numba set up (imported, the helpers registered as they come)
+
+
+def _numba() -> Any:
+    """numba, imported (after the cache folder is set) and ready: the helpers registered."""
+    global _ready
+    import numba
+    import numba.extending
+
+    _ready = True
+    while _PENDING:
+        numba.extending.register_jitable(error_model="numpy", nogil=True)(_PENDING.pop())
+    return numba
 
 
 def _scalar_pass_builder(
@@ -75,8 +89,10 @@ def _scalar_pass_builder(
     """``numba.core.llvm_bindings.create_pass_builder``, with LLVM's loop unrolling off.
 
     The same pipeline tuning options as numba's (speed level, both vectorizers as asked)
-    plus ``loop_unrolling = False``: see `_ScalarCompiler`.
+    plus ``loop_unrolling = False``: see `_compiler_class`.
     """
+    import llvmlite.binding
+
     options = llvmlite.binding.create_pipeline_tuning_options()
     options.speed_level = opt
     options.slp_vectorization = slp_vectorize
@@ -85,32 +101,52 @@ def _scalar_pass_builder(
     return llvmlite.binding.create_pass_builder(tm, options)
 
 
-class _ScalarCompiler(numba.core.compiler.Compiler):
-    """numba's compiler, with LLVM's loop vectorizer and loop unrolling off for a kernel.
+@contextlib.contextmanager
+def scalar_passes() -> Iterator[None]:
+    """LLVM's loop vectorizer and loop unrolling off for what numba compiles inside.
+
+    numba reads ``config.LOOP_VECTORIZE`` and calls ``numba.core.codegen.create_pass_builder``
+    whenever it builds LLVM's passes, and compiles under its global lock, so setting both for
+    one compilation leaves every other one alone. Used by `njit`'s compiler (compilation on
+    first use) and by `hstraj.spline.aot` (the build at install), so both make the same code.
+    """
+    _numba()
+    import numba.core.codegen
+
+    config: Any = numba.config  # (its settings are set at run time: untyped)
+    codegen: Any = numba.core.codegen
+    saved, saved_builder = config.LOOP_VECTORIZE, codegen.create_pass_builder
+    config.LOOP_VECTORIZE = 0
+    codegen.create_pass_builder = _scalar_pass_builder
+    try:
+        yield
+    finally:
+        config.LOOP_VECTORIZE = saved
+        codegen.create_pass_builder = saved_builder
+
+
+@functools.cache
+def _compiler_class() -> Any:
+    """The compiler class of `njit`: LLVM's loop vectorizer and loop unrolling off.
 
     The kernels loop over a few joints, segments or knots with branches and recurrences
     inside, which neither the vectorizer nor unrolling speeds up (batches of 64 QH165 and
     200-via-point candidates ran as fast without them, both degrees), but they cost about
     0.4 s (the vectorizer: 3.6 -> 3.2 s CPU quintic, 3.1 -> 2.8 s cubic) and 0.3 s (unrolling:
     2.88 -> 2.63 s quintic, 2.00 -> 1.73 s cubic) of the first compilation (interleaved fresh
-    processes). numba reads ``config.LOOP_VECTORIZE`` and calls
-    ``numba.core.codegen.create_pass_builder`` whenever it builds LLVM's passes, and compiles
-    under its global lock, so setting both for this compilation (the kernel's helpers, and
-    numba's own overloads it needs, are compiled inside it) leaves every other one alone.
+    processes). The kernel's helpers, and numba's own overloads it needs, are compiled inside
+    it (`scalar_passes`).
     """
+    _numba()
+    import numba.core.compiler
 
-    def compile_extra(self, func: Any) -> Any:
-        """Compile ``func`` as numba does, without loop vectorization or unrolling."""
-        config: Any = numba.config  # (its settings are set at run time: untyped)
-        codegen: Any = numba.core.codegen
-        saved, saved_builder = config.LOOP_VECTORIZE, codegen.create_pass_builder
-        config.LOOP_VECTORIZE = 0
-        codegen.create_pass_builder = _scalar_pass_builder
-        try:
-            return super().compile_extra(func)
-        finally:
-            config.LOOP_VECTORIZE = saved
-            codegen.create_pass_builder = saved_builder
+    class ScalarCompiler(numba.core.compiler.Compiler):
+        def compile_extra(self, func: Any) -> Any:
+            """Compile ``func`` as numba does, without loop vectorization or unrolling."""
+            with scalar_passes():
+                return super().compile_extra(func)
+
+    return ScalarCompiler
 
 
 def njit(func: F) -> F:
@@ -120,10 +156,11 @@ def njit(func: F) -> F:
     rely on it: roots that do not exist go to NaN and are clipped away) instead of raising.
     No fast-math, so NaN and inf keep IEEE semantics and results match the reference
     arithmetic. The kernels take float64 C-contiguous arrays only, so each compiles once.
-    LLVM's loop vectorizer and loop unrolling are off for them (`_ScalarCompiler`).
+    LLVM's loop vectorizer and loop unrolling are off for them (`_compiler_class`). Imports
+    numba (a few hundred milliseconds).
     """
-    compiled: Any = numba.njit(
-        cache=True, error_model="numpy", nogil=True, pipeline_class=_ScalarCompiler
+    compiled: Any = _numba().njit(
+        cache=True, error_model="numpy", nogil=True, pipeline_class=_compiler_class()
     )(func)
     return cast(F, compiled)
 
@@ -135,8 +172,12 @@ def helper(func: F) -> F:
     its own, so numba builds no CPython and cfunc wrappers and no cache entry for it; it is
     compiled for the entry point that calls it and cached inside that entry point's code.
     This cut the quintic's cold compilation by about 0.5 s CPU (of 4.5 s; the cubic's was
-    unchanged within noise). Same float rules as `njit`. Called from Python, it runs as
-    plain Python: only the entry points are meant to be called from Python.
+    unchanged within noise). Same float rules as `njit`. The function itself is returned
+    (it runs as plain Python if called from Python: only the entry points are meant to be)
+    and registered with numba when numba is first needed, so that a process running the
+    prebuilt kernels (`hstraj.spline.aot`) never imports numba.
     """
-    compiled: Any = numba.extending.register_jitable(error_model="numpy", nogil=True)(func)
-    return cast(F, compiled)
+    _PENDING.append(func)
+    if _ready:
+        _numba()
+    return func
