@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.machinery
 import importlib.metadata
 import importlib.util
+import json
 import os
 import pickle
 import sysconfig
@@ -179,13 +180,13 @@ def test_load_uses_the_module_only_when_it_matches(monkeypatch: pytest.MonkeyPat
 
 def test_the_install_built_the_kernels() -> None:
     """Where hstraj is installed from this checkout, pip built the kernels and they are used."""
-    try:
-        dist = importlib.metadata.distribution("hstraj")
-    except importlib.metadata.PackageNotFoundError:
-        pytest.skip("hstraj is not installed")
-    direct = dist.read_text("direct_url.json") or ""
-    if ROOT.as_uri() not in direct:
-        pytest.skip("hstraj is installed from another checkout than this one")
+    urls = []  # (every hstraj on the path: a source tree's egg-info has no direct_url.json)
+    for dist in importlib.metadata.distributions(name="hstraj"):
+        text = dist.read_text("direct_url.json")
+        if text:
+            urls.append(json.loads(text).get("url", ""))
+    if ROOT.as_uri() not in urls:
+        pytest.skip(f"hstraj is not installed from this checkout (installed from: {urls})")
     if os.environ.get("HSTRAJ_KERNELS", "").strip().lower() == "jit":
         pytest.skip("HSTRAJ_KERNELS=jit: the prebuilt kernels are not wanted")
     assert compiled.prebuilt(), (
