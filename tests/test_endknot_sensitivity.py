@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import hstraj.spline.endknot_sensitivity as sensitivity
 from hstraj.spline.endknot_sensitivity import EndKnotSensitivity
 from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.timing.limits import Boundary
@@ -65,7 +66,7 @@ def test_extrema_hold_every_pieces_peak(rng: np.random.Generator, n_via: int, re
 
 
 @pytest.mark.parametrize("rest", [True, False])
-@pytest.mark.parametrize("n_via", [2, 3, 4, 7, 31])
+@pytest.mark.parametrize("n_via", [2, 3, 4, 7, 31, 81])
 def test_jacobian_matches_dense_finite_differences(
     rng: np.random.Generator, n_via: int, rest: bool
 ) -> None:
@@ -76,6 +77,7 @@ def test_jacobian_matches_dense_finite_differences(
     seg, jnt, order = _all_rows(m, 3)
     b = _boundary(rng, rest)
     res = EndKnotSensitivity(q, b).jacobian(dt, seg, jnt, order)
+    assert (res.stride < m) == (m > sensitivity.START_STRIDE)  # 80 via points: grouped
     ev = PeakEvaluator(q, 3, b, extra_knots=True)
     np.testing.assert_allclose(res.peak, _peaks(ev, dt[None, :], seg, jnt, order)[0],
                                rtol=1e-10, atol=1e-12)
@@ -136,3 +138,37 @@ def test_row_peaks_follow_their_local_maximum(rng: np.random.Generator) -> None:
         k = cand[np.argmin(np.abs(code_ref[cand] - code2[i]))]
         assert abs(code_ref[k] - code2[i]) < 1e-6
         assert peak[i] == pytest.approx(val_ref[k], rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("rest", [True, False])
+def test_grouped_columns_equal_the_exact_solve(
+    rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch, rest: bool
+) -> None:
+    """At 300 via points the column groups are used (stride < m); the result must equal the
+    exact solve (every interval its own column) to the checked tolerance, and be sparser."""
+    q = np.radians(np.cumsum(rng.uniform(-25, 25, (300, 6)), axis=0))
+    m = 299
+    dt = rng.uniform(0.2, 1.0, m)
+    seg = np.concatenate([[0, 1, m - 2, m - 1], rng.integers(0, m, 396)])
+    jnt = rng.integers(0, 6, 400)
+    order = rng.integers(1, 4, 400)
+    scale = np.radians([180.0, 300.0, 1500.0])[order - 1]
+    b = None if rest else Boundary(*np.radians(rng.uniform(-30, 30, (4, 6))))
+    sens = EndKnotSensitivity(q, b)
+    grouped = sens.jacobian(dt, seg, jnt, order, scale=scale)
+    assert grouped.stride < m
+    assert 0 < grouped.edge <= 1e-10
+    monkeypatch.setattr(sensitivity, "START_STRIDE", 10 * m)
+    exact = sens.jacobian(dt, seg, jnt, order, scale=scale)
+    assert exact.stride == m and exact.edge == 0.0
+    diff = np.abs((grouped.jacobian - exact.jacobian).toarray())
+    assert (diff * dt[None, :] / scale[:, None]).max() <= 1e-9
+    assert grouped.jacobian.nnz < 0.5 * exact.jacobian.nnz
+
+
+def test_a_failed_bandwidth_check_widens_the_groups(rng: np.random.Generator) -> None:
+    """An unreachable tolerance must end on the exact solve, not on a wrong answer."""
+    q = np.radians(np.cumsum(rng.uniform(-25, 25, (200, 2)), axis=0))
+    dt = rng.uniform(0.2, 1.0, 199)
+    res = EndKnotSensitivity(q).jacobian(dt, [100], [0], [2], rtol=1e-300)
+    assert res.stride == 199 and res.edge == 0.0

@@ -29,9 +29,11 @@ interval (0, 1 or 2) and tau_piece in [0, 1] its normalised time: pieces meet at
 where the jerk jumps, so the code says which piece a row is on. `extrema` returns codes and
 `jacobian`, `row_peaks` and `ratio_gradient` take them back, as `PeakSensitivity` does.
 
-The sensitivities are solved for every interval at once (one tridiagonal solve with m n
-right-hand sides): exact, O(m^2 n) memory and time, 12 MB at 500 via points and 6 joints;
-the entries whose elasticity ``|J| dt`` is below ``rtol`` of the row's scale are left out.
+The sensitivities of all intervals come from one tridiagonal solve with grouped columns, as
+in `hstraj.spline.sensitivity` (intervals ``s, s + S, s + 2S, ...`` share a right-hand side;
+each row reads the intervals within S / 2 of its own), with the stride S CHECKED: the
+entries at the edge of each row's window must be below ``rtol`` of its scale, else S is
+doubled, up to the exact solve (S >= m). O(m S n) per Jacobian.
 """
 
 from __future__ import annotations
@@ -49,6 +51,11 @@ from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+#: Starting stride (intervals per column group) of the grouped sensitivities: the influence
+#: of an interval decays by about 0.27 per knot, as the paper cubic's; doubled on a failed
+#: check.
+START_STRIDE = 32
 
 # Piece coefficients in tau from the data [y_k, y_(k+1), h^2 w_k, h^2 w_(k+1)] (rows) to the
 # powers of tau (columns): q = y_k + tau (D - h^2 (2 w_k + w_(k+1)) / 6) + tau^2 h^2 w_k / 2
@@ -273,7 +280,7 @@ class EndKnotSensitivity:
     # -- derivatives ------------------------------------------------------------------------
     def jacobian(
         self, dt: ArrayLike, segment: ArrayLike, joint: ArrayLike, order: ArrayLike, *,
-        tau: ArrayLike | None = None, scale: ArrayLike | None = None, rtol: float = 1e-14,
+        tau: ArrayLike | None = None, scale: ArrayLike | None = None, rtol: float = 1e-10,
         refine: bool = False,
     ) -> PeakJacobian:
         """Peaks of the rows (interval, joint, order) and their exact derivatives d peak / d dt.
@@ -285,33 +292,52 @@ class EndKnotSensitivity:
             order: derivative of each row (R,): 1, 2 or 3.
             tau: each row's tau code (R,) (from `extrema`); None for the largest maximum.
             scale: what a row's entries are measured against (R,) [rad/s^r]; None: its peak.
-            rtol: entries whose |entry| x dt is below this of the row's scale are left out.
+            rtol: bound on the window-edge entries times their interval, relative to the
+                row's scale (the check of the column-group stride, as in `PeakSensitivity`).
             refine: move each given interior tau to the nearby local maximiser first.
 
         Returns:
-            A `PeakJacobian` (peak, tau codes, sparse (R, m) Jacobian; stride m: exact).
+            A `PeakJacobian` (peak, tau codes, the sparse (R, m) Jacobian, stride, edge).
         """
         dt = np.asarray(dt, dtype=float)
         seg = np.asarray(segment, dtype=np.intp)
         jnt = np.asarray(joint, dtype=np.intp)
         order = np.asarray(order, dtype=np.intp)
-        m, n, kk = self.m, self.q.shape[1], self.kk
+        m, n, kk, rows = self.m, self.q.shape[1], self.kk, seg.size
         (h, ab, y, w, _), piece, code, peak, d_w, explicit = self._row_terms(
             dt, seg, jnt, order, tau, refine)
         u, p, val = self._residual_terms(h, y, w)
-        rhs = np.zeros((kk - 1, m, n))
-        np.add.at(rhs, (u, self.interval[p]), -self.fraction[p, None] * val)
-        dw = np.zeros((kk + 1, m, n))  # d w_k / d dt_i, zero at the ends (w_0, w_K fixed)
-        dw[1:kk] = scipy.linalg.solve_banded(
-            (1, 1), ab, rhs.reshape(kk - 1, -1), check_finite=False).reshape(kk - 1, m, n)
-        full = (d_w[:, :1] * dw[piece, :, jnt] + d_w[:, 1:] * dw[piece + 1, :, jnt])
-        full[np.arange(seg.size), seg] += explicit
-        row_scale = peak if scale is None else np.broadcast_to(np.asarray(scale, float),
-                                                               (seg.size,))
-        keep = np.abs(full) * dt >= rtol * row_scale[:, None]
-        rr, cc = np.nonzero(keep)
-        jac = scipy.sparse.csr_matrix((full[rr, cc], (rr, cc)), shape=(seg.size, m))
-        return PeakJacobian(peak, code, jac, m, 0.0)
+        row_scale = peak if scale is None else np.broadcast_to(np.asarray(scale, float), (rows,))
+        row_scale = np.where(row_scale > 0, row_scale, np.finfo(float).tiny)
+        stride = START_STRIDE
+        while True:
+            # Intervals i = s mod cols share right-hand side s (column grouping); a row reads
+            # the intervals within `width` of its own, where no other member of the group is.
+            exact = stride >= m
+            cols = m if exact else stride
+            rhs = np.zeros((kk - 1, cols, n))
+            np.add.at(rhs, (u, self.interval[p] % cols), -self.fraction[p, None] * val)
+            dw = np.zeros((kk + 1, cols, n))  # d w_k / d dt_i, 0 at the ends (w_0, w_K fixed)
+            dw[1:kk] = scipy.linalg.solve_banded(
+                (1, 1), ab, rhs.reshape(kk - 1, -1), check_finite=False
+            ).reshape(kk - 1, cols, n)
+            width = m - 1 if exact else (cols - 1) // 2
+            k = seg[:, None] + np.arange(-width, width + 1)  # (R, 2 width + 1)
+            valid = (k >= 0) & (k < m)
+            kc = np.clip(k, 0, m - 1)
+            grp, jj = kc % cols, jnt[:, None]
+            entries = (d_w[:, :1] * dw[piece[:, None], grp, jj]
+                       + d_w[:, 1:] * dw[piece[:, None] + 1, grp, jj])
+            entries[~valid] = 0.0
+            entries[:, width] += explicit  # offset 0 is the row's own interval
+            mag = np.abs(entries) * dt[kc]
+            edge = float(np.max(np.maximum(mag[:, 0], mag[:, -1]) / row_scale)) if rows else 0.0
+            if exact or edge <= rtol:
+                break
+            stride *= 2
+        rr, cc = np.nonzero(valid)
+        jac = scipy.sparse.csr_matrix((entries[rr, cc], (rr, kc[rr, cc])), shape=(rows, m))
+        return PeakJacobian(peak, code, jac, min(stride, m), 0.0 if exact else edge)
 
     def ratio_gradient(
         self, dt: ArrayLike, segment: ArrayLike, joint: ArrayLike, order: ArrayLike,
