@@ -11,7 +11,9 @@ For each case and spline degree this measures, per candidate, in one run:
   compiled call for the batch);
 - ``single_jit``, ``batched_jit``: the same with the kernels compiled by numba on first use
   (``hstraj.spline.compiled.jit_entry_points``) instead of the module built at install
-  (``hstraj.spline.aot``), when that module is there: the two machine codes side by side.
+  (``hstraj.spline.aot``), when that module is there: the two machine codes side by side;
+  ``single_raw``: the prebuilt module called without `hstraj.spline.aot.checked`'s argument
+  check (what that check costs a call).
 
 The kernels are compiled (or loaded from numba's cache) before any timing.
 
@@ -145,14 +147,27 @@ def measure(q: np.ndarray, cands: np.ndarray, degree: int, repeats: int) -> dict
             if np.any(exact < s * (1 - 1e-12)):
                 raise SystemExit(f"exact {key} below a sample: a bug")
             shortfall = max(shortfall, float(np.max(1.0 - s / exact)))
-    def jit(timing: Callable[[], float]) -> float:
-        """A timing with numba's kernels (compiled on first use) in place of the prebuilt."""
+    def swapped(kernels: tuple[Any, Any], timing: Callable[[], float]) -> float:
+        """A timing with other entry points (quintic, cubic) in place of the prebuilt ones."""
         saved = compiled.run_quintic, compiled.run_cubic
-        compiled.run_quintic, compiled.run_cubic = compiled.jit_entry_points()
+        compiled.run_quintic, compiled.run_cubic = kernels
         try:
             return timing()
         finally:
             compiled.run_quintic, compiled.run_cubic = saved
+
+    def jit(timing: Callable[[], float]) -> float:
+        """A timing with numba's kernels (compiled on first use) in place of the prebuilt."""
+        return swapped(compiled.jit_entry_points(), timing)
+
+    def raw(timing: Callable[[], float]) -> float:
+        """A timing with the prebuilt module's functions called without the argument check."""
+        mod: Any = compiled._PREBUILT
+
+        def cubic(*a: Any) -> int:
+            return int(mod.run_cubic_endknot(*a) if a[-2] is None else mod.run_cubic_paper(*a))
+
+        return swapped((mod.run_quintic, cubic), timing)
 
     both = compiled.prebuilt()
     one_base(), one_single(), one_batch()  # warm-up
@@ -160,7 +175,7 @@ def measure(q: np.ndarray, cands: np.ndarray, degree: int, repeats: int) -> dict
         jit(lambda: (one_single(), one_batch(), 0.0)[-1])
     runs: dict[str, list[float]] = {"baseline": [], "single": [], "batched": []}
     if both:
-        runs |= {"single_jit": [], "batched_jit": []}
+        runs |= {"single_jit": [], "batched_jit": [], "single_raw": []}
     for _ in range(repeats):  # interleaved, so that each method sees the same load
         runs["baseline"].append(time_per_call(one_base, n_base))
         runs["single"].append(time_per_call(one_single, len(single_c)))
@@ -168,6 +183,7 @@ def measure(q: np.ndarray, cands: np.ndarray, degree: int, repeats: int) -> dict
         if both:
             runs["single_jit"].append(jit(lambda: time_per_call(one_single, len(single_c))))
             runs["batched_jit"].append(jit(lambda: time_per_call(one_batch, 3)) / len(cands))
+            runs["single_raw"].append(raw(lambda: time_per_call(one_single, len(single_c))))
     out: dict[str, Any] = {"n_via": int(q.shape[0]), "n_joints": int(q.shape[1])}
     for name, vals in runs.items():
         out[f"{name}_us"] = 1e6 * min(vals)
@@ -177,6 +193,8 @@ def measure(q: np.ndarray, cands: np.ndarray, degree: int, repeats: int) -> dict
     if both:  # > 1: the prebuilt kernels are slower than numba's
         out["prebuilt_over_jit_single"] = out["single_us"] / out["single_jit_us"]
         out["prebuilt_over_jit_batched"] = out["batched_us"] / out["batched_jit_us"]
+        out["check_us"] = out["single_us"] - out["single_raw_us"]
+        out["unchecked_over_jit_single"] = out["single_raw_us"] / out["single_jit_us"]
     out["sampling_shortfall_max"] = shortfall  # how far 6000 samples fell below the exact peak
     return out
 
@@ -214,12 +232,13 @@ def markdown(record: dict[str, Any], rows: list[tuple[int, str, dict[str, Any]]]
         "",
         "| degree | case | via points | baseline [us] | one candidate [us] | x baseline | "
         "batch of 64, per candidate [us] | x baseline | sampling shortfall | prebuilt / "
-        "numba's: one, batch |",
-        "|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "numba's: one, batch, one unchecked | check [us] |",
+        "|---:|:---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for degree, name, r in rows:
-        versus = (f"{r['prebuilt_over_jit_single']:.2f}, {r['prebuilt_over_jit_batched']:.2f}"
-                  if "prebuilt_over_jit_single" in r else "-")
+        versus = (f"{r['prebuilt_over_jit_single']:.2f}, {r['prebuilt_over_jit_batched']:.2f}, "
+                  f"{r['unchecked_over_jit_single']:.2f} | {r['check_us']:.1f}"
+                  if "prebuilt_over_jit_single" in r else "- | -")
         lines.append(
             f"| {degree} | {name} | {r['n_via']} | {r['baseline_us']:.0f} | "
             f"{r['single_us']:.1f} | {r['single_speedup']:.0f} | {r['batched_us']:.2f} | "
