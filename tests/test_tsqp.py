@@ -166,6 +166,47 @@ def test_moving_boundaries_match_a_many_start_reference(
                                        atol=1e-9)
 
 
+def test_moving_boundaries_near_the_limits_are_no_worse_than_the_papers_sqp() -> None:
+    """Ends at 50 to 98 % of the limits, where the feasible intervals of the first and last
+    segments form a narrow window (too short breaks the acceleration or jerk, too long the
+    velocity the boundary carries on with): tsqp ends feasible by the exact check, at or
+    below the paper's SQP (the route before) wherever that is feasible. Seeded: these
+    draws held a 3-point quintic whose stretched start never became feasible (then tsqp
+    found nothing) and a 20-point one whose iterates stayed 1e-4 over the limits (then it
+    kept its start, 52 % above)."""
+    from hstraj import HstrajError
+    from hstraj.methods import solve
+
+    rng = np.random.default_rng(5)
+    compared = 0
+    for trial in range(10):
+        n, n_via = int(rng.integers(1, 4)), int(rng.integers(2, 40))
+        degree, extra = (3, True) if trial % 4 == 2 else ([3, 5][trial % 2], False)
+        q = np.cumsum(rng.uniform(-1, 1, (n_via, n)), axis=0)
+        v, a, j = rng.uniform(0.5, 2, n), rng.uniform(0.5, 3, n), rng.uniform(1, 10, n)
+        f = rng.uniform(0.5, 0.98)
+        v0, v1 = rng.choice([-1, 1], (2, n)) * f * v
+        a0, a1 = (rng.choice([-1, 1], (2, n)) * f * a if degree == 5 or extra
+                  else np.zeros((2, n)))
+
+        def problem() -> TimingProblem:
+            return TimingProblem(q, Limits(v, a, j), degree, Boundary(v0, v1, a0, a1),  # noqa: B023
+                                 limit_mode="penalty", extra_knots=extra)  # noqa: B023
+
+        if n_via > 20:  # the paper's SQP (dense differences) takes seconds there
+            continue
+        try:
+            problem()
+        except HstrajError:  # no timing meets these ends at all
+            continue
+        ours, paper = solve(problem(), "tsqp"), solve(problem(), "sqp")
+        assert ours.method == "tsqp" and ours.feasible
+        if paper.feasible:
+            compared += 1
+            assert ours.total_time <= paper.total_time * (1 + 1e-6)
+    assert compared >= 3
+
+
 def test_end_knot_cubic_long_path_matches_the_dense_route(
     rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
 ) -> None:

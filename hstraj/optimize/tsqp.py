@@ -96,6 +96,9 @@ _SWEEPS = 32
 _ROOT_TOL = RATIO_TOL / 4
 #: Not at rest: stretches of the start by this factor tried until it is feasible.
 _STRETCH, _STRETCHES = 1.25, 60
+#: Not at rest: a candidate whose ratios exceed 1 by less than this is stretched to try to
+#: make it feasible (`_Tracker._repair`).
+_REPAIR_BELOW = 1.5
 
 
 class _Tracker(Tracker):
@@ -117,6 +120,7 @@ class _Tracker(Tracker):
         self.njev = 0
         self.limits = _derivative_limits(problem)  # (3, n), inf where nothing limits it
         self.rest = problem.rest_to_rest  # else candidates are kept as they are, unscaled
+        self._repairing = False
 
     def segment_ratios(self, dt: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Tightest ratio of every segment r (B, m) and the position excess (B,), counted."""
@@ -149,12 +153,15 @@ class _Tracker(Tracker):
         # On plain floats (SLSQP's line search evaluates one candidate at a time, a Jacobian
         # a batch of m + 1; either way arrays cost more than floats); the first best row.
         best, k_best, s_best = math.inf, -1, 1.0
+        near, k_near = math.inf, -1  # not at rest: the best one a little over its limits
         rows = zip(r.max(axis=1, initial=0.0).tolist(), excess.tolist(),
                    dt.sum(axis=1).tolist(), strict=True)
         for k, (top, ex, length) in enumerate(rows):
             if not self.rest:
                 if ex <= 0.0 and top <= 1.0 + _ROOT_TOL and length < best:
                     best, k_best = length, k
+                elif ex <= 0.0 and 1.0 < top <= _REPAIR_BELOW and length * top < near:
+                    near, k_near = length * top, k
                 continue
             s = top * (1.0 + SCALE_MARGIN)
             if ex <= 0.0 and math.isfinite(s):
@@ -163,9 +170,30 @@ class _Tracker(Tracker):
                     best, k_best, s_best = length * s, k, s
         if k_best >= 0:
             self.improve(dt[k_best] * s_best, best)
+        if k_near >= 0 and near < min(best, self.best_f) and not self._repairing:
+            self._repair(dt[k_near], float(r[k_near].max()))
         if self.callback is not None and self.best_x is not None:
             self.notify(self.callback, OptimizeResult(x=self.best_x, fun=self.best_f,
                                                       nfev=self.nfev))
+
+    def _repair(self, dt: FloatArray, top: float) -> None:
+        """Not at rest: stretch a candidate a little over its limits until it is within them.
+
+        The sparse SQP's iterates approach the optimum from outside by a little (its L1
+        merit lets them); time scaling is not exact with a moving boundary, so stretches by
+        top, top^2 and top^3 (each one evaluation) are tried, and a feasible one is kept.
+        """
+        self._repairing = True
+        try:
+            for power in (1, 2, 3):
+                y = dt * top**power * (1.0 + SCALE_MARGIN)
+                if y.sum() >= self.best_f:
+                    return
+                r, excess = self.segment_ratios(y[None, :])
+                if r.max() <= 1.0 + _ROOT_TOL and excess[0] <= 0.0:
+                    return
+        finally:
+            self._repairing = False
 
     def row_jacobian(
         self, sens: Sensitivity, dt: FloatArray, seg: IntArray, joint: IntArray,
@@ -255,20 +283,32 @@ def saturate(
     return best if best is not None else x
 
 
-def _stretched(tracker: _Tracker, start: FloatArray) -> FloatArray:
+def _stretched(tracker: _Tracker, start: FloatArray) -> tuple[FloatArray, bool]:
     """Not at rest: the start stretched by powers of _STRETCH until it is feasible.
 
     Time scaling is not exact here (the boundary does not scale), so `saturate`'s timing
-    may break a limit near the ends; returns the first feasible stretch, else the start
-    (the sparse SQP's elastic subproblems then look for a feasible point).
+    may break a limit near the ends. Returns the first feasible stretch and True; else the
+    start and False: the sparse SQP's elastic subproblems look for a feasible point from
+    there, after the Eq. (14) and uniform shapes, doubled until feasible (as the default
+    upper bounds are made), have given the tracker a feasible timing to fall back on
+    (starting only from that ended 16 % higher on a random 18-point walk).
     """
-    x = start.copy()
-    for _ in range(_STRETCHES):
-        r, excess = tracker.segment_ratios(x[None, :])
-        if r.max() <= 1.0 + _ROOT_TOL and excess[0] <= 0.0:
-            return x
-        x = np.minimum(x * _STRETCH, tracker.problem.upper)
-    return start
+    problem = tracker.problem
+    # Then the shapes the default upper bounds were made feasible from, doubled (the
+    # feasible window of a moving boundary can be narrow: too short breaks the
+    # acceleration or jerk, too long the velocity the boundary carries on with).
+    shapes = [(start, _STRETCH), (problem.lower, 2.0),
+              (np.full(problem.n_vars, problem.lower.mean()), 2.0)]
+    for i, (shape, factor) in enumerate(shapes):
+        x = shape.copy()
+        for _ in range(_STRETCHES):
+            r, excess = tracker.segment_ratios(x[None, :])
+            if r.max() <= 1.0 + _ROOT_TOL and excess[0] <= 0.0:
+                return (x, True) if i == 0 else (start, False)
+            if np.all(x >= problem.upper):
+                break
+            x = np.minimum(x * factor, problem.upper)
+    return start, False
 
 
 def time_scaled_sqp(
@@ -316,10 +356,14 @@ def time_scaled_sqp(
             start = saturate(lambda d: tracker.segment_ratios(d)[0], start, sweeps=sweeps)
         else:
             tracker.segment_ratios(start[None, :])
-        if not problem.rest_to_rest:
-            start = _stretched(tracker, start)
-        start = np.clip(tracker.best_x if tracker.best_x is not None else start,
-                        problem.lower, problem.upper)
+        fallback = None
+        if problem.rest_to_rest:
+            start = tracker.best_x if tracker.best_x is not None else start
+        else:  # the start's shape, if possible within the limits
+            start, feasible = _stretched(tracker, start)
+            if not feasible and tracker.best_x is not None:
+                fallback = tracker.best_x.copy()  # the start is not feasible; this one is
+        start = np.clip(start, problem.lower, problem.upper)
         dense = problem.rest_to_rest and (
             problem.n_vars <= DENSE_MAX_INTERVALS or not sparse_eligible(problem))
         sens = None if dense else _sensitivity(problem)
@@ -334,6 +378,13 @@ def time_scaled_sqp(
             sens = _sensitivity(problem)
             status, more, it = sparse_sqp(tracker, sens, tracker.best_x.copy(), 200, ftol)
             message, nit = f"{message}; then {more}", nit + it
+        if fallback is not None:
+            # Not at rest, from a start beyond the limits: the run may end short (the trust
+            # region collapsed on a 3-point quintic, 7 % above the paper's SQP, where a start
+            # within them reaches it); run again from the feasible timing found, keep the
+            # better (starting only there ended 16 % higher on a random 18-point walk).
+            status, more, it = sparse_sqp(tracker, sens, fallback, limit, ftol)
+            message, nit = f"{message}; from a feasible start: {more}", nit + it
         message = f"tsqp: {message}"  # what ran is tsqp; SLSQP / SQP is its inner solver
     except StopRun as stop:
         status, message = stop.status, f"tsqp: {stop.message}"
