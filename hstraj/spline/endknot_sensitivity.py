@@ -45,7 +45,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from hstraj.spline.endknots import via_piece_index
 from hstraj.spline.hermite import _boundary_arrays
-from hstraj.spline.local_maxima import basis, derivative, horner, local_maxima, refined
+from hstraj.spline.local_maxima import (
+    basis,
+    derivative,
+    horner,
+    local_maxima,
+    refined,
+    row_arguments,
+)
 from hstraj.spline.sensitivity import PeakJacobian, PeakSensitivity
 from hstraj.timing.limits import Boundary
 
@@ -179,10 +186,7 @@ class EndKnotSensitivity:
         Returns:
             row (K,), tau code (K,) (see the module notes) and value (K,) [rad/s^r].
         """
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         h, _, y, w, _ = self._solve(dt)
         count = self.first[seg + 1] - self.first[seg]
         row = np.repeat(np.arange(seg.size), count)
@@ -208,10 +212,7 @@ class EndKnotSensitivity:
         tau: ArrayLike,
     ) -> tuple[FloatArray, FloatArray]:
         """|q^(r)| at the local maxima near the rows' tau codes (R,), and their codes."""
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         h, _, y, w, _ = self._solve(dt)
         piece, t = self._pieces(seg, np.asarray(tau, dtype=float))
         coef = self._data(y, w, h, piece, jnt) @ _TABLE
@@ -299,10 +300,7 @@ class EndKnotSensitivity:
         Returns:
             A `PeakJacobian` (peak, tau codes, the sparse (R, m) Jacobian, stride, edge).
         """
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         m, n, kk, rows = self.m, self.q.shape[1], self.kk, seg.size
         (h, ab, y, w, _), piece, code, peak, d_w, explicit = self._row_terms(
             dt, seg, jnt, order, tau, refine)
@@ -351,10 +349,7 @@ class EndKnotSensitivity:
         Returns:
             rho (R,) and the gradient (m,) [1/s].
         """
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         m, n, kk = self.m, self.q.shape[1], self.kk
         (h, ab, y, w, _), piece, _, peak, d_w, explicit = self._row_terms(
             dt, seg, jnt, order, tau, True)

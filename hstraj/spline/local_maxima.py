@@ -3,8 +3,9 @@
 The peak sensitivities (`hstraj.spline.sensitivity`, `hstraj.spline.endknot_sensitivity`)
 linearise every local maximum of a segment's (or piece's) velocity, acceleration and jerk
 in its normalised time tau: these helpers find them (Newton on the next derivative from
-evenly spaced starts) and evaluate the polynomials. Rows are polynomials, given by their
-power coefficients ``coef[:, k]`` of ``tau**k`` (R, p + 1).
+evenly spaced starts) and evaluate the polynomials; `row_arguments` puts the sensitivities'
+row arguments into arrays. Rows are polynomials, given by their power coefficients
+``coef[:, k]`` of ``tau**k`` (R, p + 1).
 """
 
 from __future__ import annotations
@@ -12,13 +13,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 NEWTON_STARTS = 9
 NEWTON_STEPS = 12
+
+
+def row_arguments(
+    dt: ArrayLike, segment: ArrayLike, joint: ArrayLike, order: ArrayLike
+) -> tuple[FloatArray, IntArray, IntArray, IntArray]:
+    """The arguments of a sensitivity's rows as arrays: dt (m,) [s]; segment, joint, order."""
+    return (np.asarray(dt, dtype=float), np.asarray(segment, dtype=np.intp),
+            np.asarray(joint, dtype=np.intp), np.asarray(order, dtype=np.intp))
 
 
 def basis(tau: FloatArray, order: int, p: int) -> FloatArray:

@@ -40,7 +40,15 @@ import scipy.sparse
 from numpy.typing import ArrayLike, NDArray
 
 from hstraj.spline.hermite import _boundary_arrays
-from hstraj.spline.local_maxima import basis, derivative, horner, local_maxima, maximiser, refined
+from hstraj.spline.local_maxima import (
+    basis,
+    derivative,
+    horner,
+    local_maxima,
+    maximiser,
+    refined,
+    row_arguments,
+)
 from hstraj.timing.limits import Boundary
 
 FloatArray = NDArray[np.float64]
@@ -208,10 +216,7 @@ class PeakSensitivity:
         Returns:
             peak (R,) [rad/s^r] and its tau (R,) [-].
         """
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         tau = np.asarray(tau, dtype=float).copy()
         _, vel, acc = self._solve(1.0 / dt)
         coef = self._hermite_data(dt, vel, acc, seg, jnt) @ _HERMITE[self.degree]
@@ -246,10 +251,7 @@ class PeakSensitivity:
             row (K,): index of the row each extremum belongs to; tau (K,) [-]: its place
             in the segment; value (K,) [rad/s^r]: |q^(r)| there.
         """
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         _, vel, acc = self._solve(1.0 / dt)
         coef = self._hermite_data(dt, vel, acc, seg, jnt) @ _HERMITE[self.degree]
         out_row, out_tau, out_val = [], [], []
@@ -379,10 +381,7 @@ class PeakSensitivity:
         Returns:
             rho (R,) and the gradient (m,) [1/s].
         """
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         m, c, n = self.m, self.c, self.q.shape[1]
         g, chol, vel, acc, _, peak, local, explicit = self._row_terms(
             dt, seg, jnt, order, tau, True)
@@ -438,10 +437,7 @@ class PeakSensitivity:
         Returns:
             A `PeakJacobian` with peak (R,), tau (R,) and the sparse (R, m) Jacobian.
         """
-        dt = np.asarray(dt, dtype=float)
-        seg = np.asarray(segment, dtype=np.intp)
-        jnt = np.asarray(joint, dtype=np.intp)
-        order = np.asarray(order, dtype=np.intp)
+        dt, seg, jnt, order = row_arguments(dt, segment, joint, order)
         m, p = self.m, self.degree
         g, chol, vel, acc, tau, peak, local, explicit = self._row_terms(
             dt, seg, jnt, order, tau, refine)
