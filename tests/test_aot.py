@@ -193,3 +193,45 @@ def test_the_install_built_the_kernels() -> None:
         "pip install did not build hstraj.spline._kernels, or it is out of date: see the "
         "install's output, and reinstall with pip install -e ."
     )
+
+
+@pytest.mark.parametrize("which", ["prebuilt", "jit"])
+def test_the_kernels_release_the_gil(
+    built: types.ModuleType, rng: np.random.Generator, which: str
+) -> None:
+    """A Python thread runs while a kernel computes (threads may share an evaluator).
+
+    A counting thread stamps the time as it loops; split a call of the kernel into ten
+    equal parts, it must have run in most of them. With the GIL held for the call it could
+    run only in a thread switch at either end (one or two parts at most). No duration is
+    asserted, only where within the call the other thread ran.
+    """
+    import threading
+    import time
+
+    run = built.run_quintic if which == "prebuilt" else compiled.jit_entry_points()[0]
+    dt = rng.uniform(0.5, 1.5, (512, 200))
+    args, _ = _arguments(rng, 5, 1, dt, 6, True)
+    run(*args)  # compiled (or loaded) before the count
+    stamps: list[float] = []
+    done = threading.Event()
+
+    def counter() -> None:
+        while not done.is_set():
+            stamps.append(time.perf_counter())
+
+    thread = threading.Thread(target=counter)
+    thread.start()
+    try:
+        covered = 0
+        for _ in range(3):
+            start = time.perf_counter()
+            run(*args)
+            end = time.perf_counter()
+            inside = [t for t in list(stamps) if start < t < end]
+            parts = {int(10 * (t - start) / (end - start)) for t in inside}
+            covered = max(covered, len(parts))
+    finally:
+        done.set()
+        thread.join()
+    assert covered >= 6, covered
