@@ -48,6 +48,10 @@ MODULE = "hstraj.spline._kernels"
 # built before it out of date.
 SOURCES = ("compiled.py", "kernels.py", "hermite.py", "endknots.py", "jit.py", "aot.py")
 _HERE = Path(__file__).resolve().parent
+_REBUILD = (
+    "Reinstall hstraj from its source on this machine to rebuild them (pip install -e . in "
+    "a checkout, or pip install --force-reinstall --no-binary hstraj hstraj)."
+)
 _F8 = np.dtype(np.float64)
 _I8 = np.dtype(np.int64)
 
@@ -113,8 +117,7 @@ def load() -> ModuleType | None:
     except Exception as exc:  # noqa: BLE001 (e.g. built against another numpy's C API)
         warnings.warn(
             f"hstraj's kernels built at install could not be loaded ({type(exc).__name__}: "
-            f"{exc}); they are compiled on first use instead. Reinstall hstraj (pip install "
-            "-e .) to rebuild them.",
+            f"{exc}); they are compiled on first use instead. {_REBUILD}",
             KernelsOutdatedWarning,
             stacklevel=2,
         )
@@ -127,7 +130,7 @@ def load() -> ModuleType | None:
         return module
     warnings.warn(
         f"hstraj's kernels built at install ({module.__file__}) {why}; they are compiled on "
-        "first use instead. Reinstall hstraj (pip install -e .) to rebuild them.",
+        f"first use instead. {_REBUILD}",
         KernelsOutdatedWarning,
         stacklevel=2,
     )
