@@ -219,7 +219,19 @@ def jit_entry_points() -> tuple[Any, Any]:
 # matches this source, else numba's compilation on first use.
 _PREBUILT = aot.load()
 if _PREBUILT is None:
-    run_quintic, run_cubic = jit_entry_points()
+    # numba's dispatchers are made on the first call, not at import: making them sets up
+    # their cache folder, which the build at install (importing this module) must not do.
+
+    def run_quintic(*args: Any) -> int:
+        """`quintic_batch`, compiled by numba on first use."""
+        flags: int = jit_entry_points()[0](*args)
+        return flags
+
+    def run_cubic(*args: Any) -> int:
+        """`cubic_batch`, compiled by numba on first use (a version per cubic form)."""
+        flags: int = jit_entry_points()[1](*args)
+        return flags
+
 else:
     run_quintic = aot.checked(_PREBUILT.run_quintic, aot.ENTRY_POINTS["run_quintic"])
     _paper = aot.checked(_PREBUILT.run_cubic_paper, aot.ENTRY_POINTS["run_cubic_paper"])
