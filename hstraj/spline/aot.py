@@ -22,8 +22,10 @@ the CPU; otherwise the kernels are compiled on first use, as before:
 - ``HSTRAJ_KERNELS=jit`` is set (to compare the two, or to debug the kernels in numba).
 
 The module checks neither the dtype nor the layout of the arrays it is given (a float32
-array would crash it), so every call goes through `checked`, which does (about 1.5 us a call,
-against numba's own dispatch, which does it too, of about 0.6 us).
+array would crash it), so every call goes through `checked`, which does: about 2 us a call
+(`benchmarks/bench_eval.py` times the module with and without it beside numba's dispatch,
+which checks the same: one candidate ran 0.86 to 1.05 of numba's time unchecked, 1.01 to
+1.18 checked).
 """
 
 from __future__ import annotations
