@@ -10,7 +10,6 @@ without it: the kernels are then compiled on first use (a few seconds, once per 
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -27,13 +26,14 @@ class BuildKernels(build_ext):
         """Build ``hstraj.spline._kernels`` where setuptools wants it, or say why not."""
         target = Path(self.get_ext_fullpath(ext.name))
         target.unlink(missing_ok=True)  # a module of an earlier build is not shipped again
-        if os.environ.get("HSTRAJ_KERNELS", "").strip().lower() == "jit":
-            print("hstraj: HSTRAJ_KERNELS=jit: kernels compiled on first use", file=sys.stderr)
-            return
         sys.path.insert(0, str(ROOT))
         try:
             from hstraj.spline import aot
 
+            if aot.jit_wanted():
+                print("hstraj: HSTRAJ_KERNELS=jit: kernels compiled on first use",
+                      file=sys.stderr)
+                return
             aot.build(target)
         except Exception as exc:  # noqa: BLE001 (any failure: fall back, never fail the install)
             why = (str(exc).strip().splitlines() or [""])[0]

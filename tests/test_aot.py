@@ -13,7 +13,6 @@ import importlib.machinery
 import importlib.metadata
 import importlib.util
 import json
-import os
 import pickle
 import sysconfig
 import types
@@ -187,7 +186,7 @@ def test_the_install_built_the_kernels() -> None:
             urls.append(json.loads(text).get("url", ""))
     if ROOT.as_uri() not in urls:
         pytest.skip(f"hstraj is not installed from this checkout (installed from: {urls})")
-    if os.environ.get("HSTRAJ_KERNELS", "").strip().lower() == "jit":
+    if aot.jit_wanted():
         pytest.skip("HSTRAJ_KERNELS=jit: the prebuilt kernels are not wanted")
     assert compiled.prebuilt(), (
         "pip install did not build hstraj.spline._kernels, or it is out of date: see the "

@@ -43,7 +43,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["KernelsOutdatedWarning", "build", "checked", "load", "machine", "source_digest"]
+__all__ = [
+    "KernelsOutdatedWarning", "build", "checked", "jit_wanted", "load", "machine", "source_digest",
+]
 
 MODULE = "hstraj.spline._kernels"
 # The files the kernels' machine code is made from: a change to any of them makes a module
@@ -77,7 +79,7 @@ def machine() -> str:
     Read from ``/proc/cpuinfo`` (its first processor: the vendor, model name and feature
     flags on x86, the implementer, part and features on ARM), without importing numba or
     LLVM. Elsewhere (macOS, Windows) it is "": the module is built for the platform's
-    generic CPU instead (about 10 % slower kernels, runnable on any machine of the kind).
+    generic CPU instead (10 to 20 % slower kernels, runnable on any machine of the kind).
     """
     keys = ("vendor_id", "model name", "flags", "cpu implementer", "cpu part", "features")
     found: list[str] = []
@@ -94,23 +96,25 @@ def machine() -> str:
     return ";".join(found)
 
 
-def _digest(text: str) -> int:
-    """A 60-bit digest of a text."""
-    return int(hashlib.sha256(text.encode()).hexdigest()[:15], 16)
+def _digest(data: str | bytes) -> int:
+    """A 60-bit digest (of SHA-256) of a text or bytes."""
+    raw = data.encode() if isinstance(data, str) else data
+    return int(hashlib.sha256(raw).hexdigest()[:15], 16)
 
 
 def source_digest() -> int:
     """A 60-bit digest of the kernels' source files (`SOURCES`), stored in the module."""
-    digest = hashlib.sha256()
-    for name in SOURCES:
-        digest.update(name.encode())
-        digest.update((_HERE / name).read_bytes())
-    return int(digest.hexdigest()[:15], 16)
+    return _digest(b"".join(name.encode() + (_HERE / name).read_bytes() for name in SOURCES))
+
+
+def jit_wanted() -> bool:
+    """Whether ``HSTRAJ_KERNELS=jit`` asks for numba's compilation on first use (no module)."""
+    return os.environ.get("HSTRAJ_KERNELS", "").strip().lower() == "jit"
 
 
 def load() -> ModuleType | None:
     """The prebuilt kernels module, if it is there, wanted and built from this source."""
-    if os.environ.get("HSTRAJ_KERNELS", "").strip().lower() == "jit":
+    if jit_wanted():
         return None
     try:
         module = importlib.import_module(MODULE)
@@ -233,11 +237,13 @@ def _pycc_flags() -> Iterator[None]:
     pycc_compiler: Any = numba.pycc.compiler  # (patched for the build: untyped)
     saved = pycc_compiler.Flags
 
+    from hstraj.spline.jit import FLOAT_RULES
+
     class Flags(saved):  # type: ignore[misc, valid-type]
         def __init__(self, *args: Any, **kwargs: Any) -> None:
             super().__init__(*args, **kwargs)
-            self.error_model = "numpy"
-            self.release_gil = True
+            self.error_model = FLOAT_RULES["error_model"]
+            self.release_gil = FLOAT_RULES["nogil"]
 
     pycc_compiler.Flags = Flags
     try:

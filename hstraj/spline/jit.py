@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, TypeVar, cast
 
-__all__ = ["cache_dir", "helper", "njit", "scalar_passes"]
+__all__ = ["FLOAT_RULES", "cache_dir", "helper", "njit", "scalar_passes"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -67,6 +67,9 @@ if "numba" in sys.modules:  # imported before hstraj: its configuration is read 
     if not _config.CACHE_DIR:
         _config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]
 
+#: numba's options for every kernel (see `njit`): numpy's float rules, the GIL released;
+#: the build at install (`hstraj.spline.aot`) sets the same.
+FLOAT_RULES: dict[str, Any] = {"error_model": "numpy", "nogil": True}
 _PENDING: list[Callable[..., Any]] = []  # helpers not yet registered with numba
 _ready = False  # numba set up (imported, the helpers registered as they come)
 
@@ -79,7 +82,7 @@ def _numba() -> Any:
 
     _ready = True
     while _PENDING:
-        numba.extending.register_jitable(error_model="numpy", nogil=True)(_PENDING.pop())
+        numba.extending.register_jitable(**FLOAT_RULES)(_PENDING.pop())
     return numba
 
 
@@ -159,9 +162,8 @@ def njit(func: F) -> F:
     LLVM's loop vectorizer and loop unrolling are off for them (`_compiler_class`). Imports
     numba (a few hundred milliseconds).
     """
-    compiled: Any = _numba().njit(
-        cache=True, error_model="numpy", nogil=True, pipeline_class=_compiler_class()
-    )(func)
+    compiled: Any = _numba().njit(cache=True, pipeline_class=_compiler_class(), **FLOAT_RULES)(
+        func)
     return cast(F, compiled)
 
 
