@@ -15,11 +15,7 @@ from hstraj.spline.endknot_sensitivity import EndKnotSensitivity
 from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.timing.limits import Boundary
 
-KEYS = {1: "velocity", 2: "acceleration", 3: "jerk"}
-
-
-def _walk(rng: np.random.Generator, n_via: int, n: int = 3) -> np.ndarray:
-    return np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+from .sensitivity_rows import KEYS, all_rows, evaluator_peaks, walk
 
 
 def _boundary(rng: np.random.Generator, rest: bool, n: int = 3) -> Boundary | None:
@@ -30,28 +26,18 @@ def _boundary(rng: np.random.Generator, rest: bool, n: int = 3) -> Boundary | No
     return Boundary(v0, v1, a0, a1)
 
 
-def _all_rows(m: int, n: int) -> tuple[np.ndarray, ...]:
-    grid = np.meshgrid(np.arange(m), np.arange(n), np.arange(1, 4), indexing="ij")
-    return tuple(g.ravel() for g in grid)
-
-
-def _peaks(ev: PeakEvaluator, dts: np.ndarray, seg, jnt, order) -> np.ndarray:
-    """The evaluator's per-interval peaks (the max over the interval's pieces) (B, R)."""
-    pk = ev.peaks_batch(dts, per_segment=True)
-    return np.stack([pk[KEYS[int(o)]][:, s, j] for s, j, o in zip(seg, jnt, order, strict=True)],
-                    axis=1)
 
 
 @pytest.mark.parametrize("rest", [True, False])
 @pytest.mark.parametrize("n_via", [2, 3, 4, 9])
 def test_extrema_hold_every_pieces_peak(rng: np.random.Generator, n_via: int, rest: bool) -> None:
     """The largest local maximum of each (piece, joint, order) is the evaluator's piece peak."""
-    q = _walk(rng, n_via)
+    q = walk(rng, n_via)
     m = n_via - 1
     dt = rng.uniform(0.4, 1.6, m)
     b = _boundary(rng, rest)
     sens = EndKnotSensitivity(q, b)
-    seg, jnt, order = _all_rows(m, 3)
+    seg, jnt, order = all_rows(m, 3)
     row, code, value = sens.extrema(dt, seg, jnt, order)
     piece, _ = sens._pieces(seg[row], code)
     ev = PeakEvaluator(q, 3, b, extra_knots=True)
@@ -71,19 +57,19 @@ def test_jacobian_matches_dense_finite_differences(
     rng: np.random.Generator, n_via: int, rest: bool
 ) -> None:
     """Each interval's peak (the largest over its pieces) against central differences."""
-    q = _walk(rng, n_via)
+    q = walk(rng, n_via)
     m = n_via - 1
     dt = rng.uniform(0.4, 1.6, m)
-    seg, jnt, order = _all_rows(m, 3)
+    seg, jnt, order = all_rows(m, 3)
     b = _boundary(rng, rest)
     res = EndKnotSensitivity(q, b).jacobian(dt, seg, jnt, order)
     assert (res.stride < m) == (m > sensitivity.START_STRIDE)  # 80 via points: grouped
     ev = PeakEvaluator(q, 3, b, extra_knots=True)
-    np.testing.assert_allclose(res.peak, _peaks(ev, dt[None, :], seg, jnt, order)[0],
+    np.testing.assert_allclose(res.peak, evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0],
                                rtol=1e-10, atol=1e-12)
     h = 1e-6 * dt
-    plus = _peaks(ev, dt + np.diag(h), seg, jnt, order)
-    minus = _peaks(ev, dt - np.diag(h), seg, jnt, order)
+    plus = evaluator_peaks(ev, dt + np.diag(h), seg, jnt, order)
+    minus = evaluator_peaks(ev, dt - np.diag(h), seg, jnt, order)
     fd = ((plus - minus) / (2 * h[:, None])).T  # (rows, m)
     scale = np.abs(fd).max(axis=1, keepdims=True)
     noise = 1e-8 * res.peak[:, None] + 1e-12  # a peak at a fixed end value: rounding only
@@ -97,24 +83,24 @@ def test_ratio_gradient_matches_dense_finite_differences(
     rng: np.random.Generator, n_via: int, rest: bool
 ) -> None:
     """The adjoint gradient of sum w_i (peak_i / L_i)^(1/r_i) over every piece's maxima."""
-    q = _walk(rng, n_via)
+    q = walk(rng, n_via)
     m = n_via - 1
     dt = rng.uniform(0.4, 1.6, m)
     b = _boundary(rng, rest)
     sens = EndKnotSensitivity(q, b)
-    seg, jnt, order = _all_rows(m, 3)
+    seg, jnt, order = all_rows(m, 3)
     res = sens.jacobian(dt, seg, jnt, order)  # the largest maximum of each interval
     scale = rng.uniform(0.5, 2.0, seg.size)
     w = rng.uniform(0.0, 1.0, seg.size)
     rho, grad = sens.ratio_gradient(dt, seg, jnt, order, res.tau, scale, w)
     ev = PeakEvaluator(q, 3, b, extra_knots=True)
     np.testing.assert_allclose(
-        rho, (_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
+        rho, (evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
         rtol=1e-10)
     h = 1e-6 * dt
 
     def lagrangian(dts: np.ndarray) -> np.ndarray:
-        return ((_peaks(ev, dts, seg, jnt, order) / scale) ** (1.0 / order)) @ w
+        return ((evaluator_peaks(ev, dts, seg, jnt, order) / scale) ** (1.0 / order)) @ w
 
     fd = (lagrangian(dt + np.diag(h)) - lagrangian(dt - np.diag(h))) / (2 * h)
     np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
@@ -125,9 +111,9 @@ def test_ratio_gradient_matches_dense_finite_differences(
 
 def test_row_peaks_follow_their_local_maximum(rng: np.random.Generator) -> None:
     """Row values near a moved point equal extrema's local maxima there (same rows)."""
-    q = _walk(rng, 12)
+    q = walk(rng, 12)
     dt = rng.uniform(0.4, 1.6, 11)
-    seg, jnt, order = _all_rows(11, 3)
+    seg, jnt, order = all_rows(11, 3)
     sens = EndKnotSensitivity(q, _boundary(rng, False))
     row, code, _ = sens.extrema(dt, seg, jnt, order)
     moved = dt * (1 + 1e-4 * rng.standard_normal(11))

@@ -16,11 +16,7 @@ from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.spline.sensitivity import PeakSensitivity
 from hstraj.timing.limits import Boundary
 
-KEYS = {1: "velocity", 2: "acceleration", 3: "jerk"}
-
-
-def _walk(rng: np.random.Generator, n_via: int, n: int = 3) -> np.ndarray:
-    return np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+from .sensitivity_rows import all_rows, evaluator_peaks, walk
 
 
 def _boundary(rng: np.random.Generator, degree: int, n: int = 3) -> Boundary:
@@ -30,20 +26,11 @@ def _boundary(rng: np.random.Generator, degree: int, n: int = 3) -> Boundary:
     return Boundary(v0, v1, a0, a1)
 
 
-def _all_rows(m: int, n: int) -> tuple[np.ndarray, ...]:
-    grid = np.meshgrid(np.arange(m), np.arange(n), np.arange(1, 4), indexing="ij")
-    return tuple(g.ravel() for g in grid)
-
-
-def _peaks(ev: PeakEvaluator, dts: np.ndarray, seg, jnt, order) -> np.ndarray:
-    pk = ev.peaks_batch(dts, per_segment=True)
-    return np.stack([pk[KEYS[int(o)]][:, s, j] for s, j, o in zip(seg, jnt, order, strict=True)],
-                    axis=1)
 
 
 @pytest.mark.parametrize("degree", [3, 5])
 def test_knot_derivatives_match_scipy(rng: np.random.Generator, degree: int) -> None:
-    q = _walk(rng, 9)
+    q = walk(rng, 9)
     dt = rng.uniform(0.3, 2.0, 8)
     t = np.concatenate([[0.0], np.cumsum(dt)])
     ends = [(1, np.zeros(3))] + ([(2, np.zeros(3))] if degree == 5 else [])
@@ -61,7 +48,7 @@ def test_knot_derivatives_meet_a_non_rest_boundary(
 ) -> None:
     """Non-zero end velocities (and accelerations, quintic) against scipy's spline with the
     same end conditions."""
-    q = _walk(rng, n_via)
+    q = walk(rng, n_via)
     dt = rng.uniform(0.3, 2.0, n_via - 1)
     t = np.concatenate([[0.0], np.cumsum(dt)])
     b = _boundary(rng, degree)
@@ -82,18 +69,18 @@ def test_jacobian_matches_dense_finite_differences(
 ) -> None:
     """Against central differences of the evaluator's peaks, rest to rest and not (the
     boundary in the first and last segments' data and in the system's right-hand side)."""
-    q = _walk(rng, n_via)
+    q = walk(rng, n_via)
     m = n_via - 1
     dt = rng.uniform(0.4, 1.6, m)
-    seg, jnt, order = _all_rows(m, 3)
+    seg, jnt, order = all_rows(m, 3)
     b = None if rest else _boundary(rng, degree)
     res = PeakSensitivity(q, degree, b).jacobian(dt, seg, jnt, order)
     ev = PeakEvaluator(q, degree, b)
-    np.testing.assert_allclose(res.peak, _peaks(ev, dt[None, :], seg, jnt, order)[0],
+    np.testing.assert_allclose(res.peak, evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0],
                                rtol=1e-11, atol=1e-13)
     h = 1e-6 * dt
-    plus = _peaks(ev, dt + np.diag(h), seg, jnt, order)
-    minus = _peaks(ev, dt - np.diag(h), seg, jnt, order)
+    plus = evaluator_peaks(ev, dt + np.diag(h), seg, jnt, order)
+    minus = evaluator_peaks(ev, dt - np.diag(h), seg, jnt, order)
     fd = ((plus - minus) / (2 * h[:, None])).T  # (rows, m)
     scale = np.abs(fd).max(axis=1, keepdims=True)
     # A peak at a fixed boundary value (|v0|, |a1| ...) has zero derivative; its differences
@@ -161,10 +148,10 @@ def test_ratio_gradient_matches_dense_finite_differences(
 ) -> None:
     """The adjoint gradient of sum w_i (peak_i / L_i)^(1/r_i), against central differences
     of the evaluator's peaks (a separate code path), with the rows' local maxima moving."""
-    q = _walk(rng, n_via)
+    q = walk(rng, n_via)
     m = n_via - 1
     dt = rng.uniform(0.4, 1.6, m)
-    seg, jnt, order = _all_rows(m, 3)
+    seg, jnt, order = all_rows(m, 3)
     b = None if rest else _boundary(rng, degree)
     sens = PeakSensitivity(q, degree, b)
     # The global maximum of each row (the evaluator's peak): extrema's largest per row.
@@ -179,12 +166,12 @@ def test_ratio_gradient_matches_dense_finite_differences(
     rho, grad = sens.ratio_gradient(dt, seg, jnt, order, at, scale, w)
     ev = PeakEvaluator(q, degree, b)
     np.testing.assert_allclose(
-        rho, (_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
+        rho, (evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
         rtol=1e-10)
     h = 1e-6 * dt
 
     def lagrangian(dts: np.ndarray) -> np.ndarray:
-        return ((_peaks(ev, dts, seg, jnt, order) / scale) ** (1.0 / order)) @ w
+        return ((evaluator_peaks(ev, dts, seg, jnt, order) / scale) ** (1.0 / order)) @ w
 
     fd = (lagrangian(dt + np.diag(h)) - lagrangian(dt - np.diag(h))) / (2 * h)
     np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
@@ -193,9 +180,9 @@ def test_ratio_gradient_matches_dense_finite_differences(
 @pytest.mark.parametrize("degree", [3, 5])
 def test_row_peaks_follow_their_local_maximum(rng: np.random.Generator, degree: int) -> None:
     """Row values near a moved point equal extrema's local maxima there (same rows)."""
-    q = _walk(rng, 12)
+    q = walk(rng, 12)
     dt = rng.uniform(0.4, 1.6, 11)
-    seg, jnt, order = _all_rows(11, 3)
+    seg, jnt, order = all_rows(11, 3)
     sens = PeakSensitivity(q, degree)
     row, tau, _ = sens.extrema(dt, seg, jnt, order)
     moved = dt * (1 + 1e-4 * rng.standard_normal(11))

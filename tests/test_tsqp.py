@@ -54,18 +54,24 @@ def _random_problem(rng: np.random.Generator, n_via: int, n: int) -> TimingProbl
     return TimingProblem(q, lim, 5)
 
 
+def _many_start_best(problem, rng: np.random.Generator) -> float:
+    """The lowest feasible total time of 12 SLSQP starts on the dense constraints [s]."""
+    best = np.inf
+    for x0 in rng.uniform(problem.lower, problem.upper, (12, problem.n_vars)):
+        r = minimize(np.sum, x0, jac=np.ones_like, bounds=problem.bounds, method="SLSQP",
+                     constraints=[{"type": "ineq", "fun": problem.constraints}],
+                     options={"maxiter": 300, "ftol": 1e-12})
+        if problem.constraints(r.x).min() >= -1e-9:
+            best = min(best, r.x.sum())
+    return best
+
+
 def test_matches_a_many_start_reference(rng: np.random.Generator, subproblem: str) -> None:
     """On small random problems, as good as the best of 12 SLSQP starts (independent code)."""
     for _ in range(3):
         problem = _random_problem(rng, 4, 2)
         res = time_scaled_sqp(problem)
-        best = np.inf
-        for x0 in rng.uniform(problem.lower, problem.upper, (12, problem.n_vars)):
-            r = minimize(np.sum, x0, jac=np.ones_like, bounds=problem.bounds, method="SLSQP",
-                         constraints=[{"type": "ineq", "fun": problem.constraints}],
-                         options={"maxiter": 300, "ftol": 1e-12})
-            if problem.constraints(r.x).min() >= -1e-9:
-                best = min(best, r.x.sum())
+        best = _many_start_best(problem, rng)
         assert res.fun <= best * (1 + 1e-4)
         assert problem.evaluate(res.x[None, :], scaled=False).feasible[0]
 
@@ -146,13 +152,7 @@ def test_moving_boundaries_match_a_many_start_reference(
         problem = _moving_problem(rng, n_via, 2, degree, extra_knots)
         res = time_scaled_sqp(problem)
         assert res.success and "SQP:" in res.message and "SLSQP" not in res.message
-        best = np.inf
-        for x0 in rng.uniform(problem.lower, problem.upper, (12, problem.n_vars)):
-            r = minimize(np.sum, x0, jac=np.ones_like, bounds=problem.bounds, method="SLSQP",
-                         constraints=[{"type": "ineq", "fun": problem.constraints}],
-                         options={"maxiter": 300, "ftol": 1e-12})
-            if problem.constraints(r.x).min() >= -1e-9:
-                best = min(best, r.x.sum())
+        best = _many_start_best(problem, rng)
         assert res.fun <= best * (1 + 1e-6)
         plan = solve(problem, "tsqp")
         assert plan.method == "tsqp" and plan.feasible and "SQP ran instead" not in plan.message

@@ -101,6 +101,11 @@ _STRETCH, _STRETCHES = 1.25, 60
 _REPAIR_BELOW = 1.5
 
 
+def _within(top: float, excess: float) -> bool:
+    """Not at rest: a candidate as it is meets the limits (tightest ratio, position excess)."""
+    return excess <= 0.0 and top <= 1.0 + _ROOT_TOL
+
+
 class _Tracker(Tracker):
     """The problem's per-segment ratios, counted, with the best time-scaled timing.
 
@@ -158,7 +163,7 @@ class _Tracker(Tracker):
                    dt.sum(axis=1).tolist(), strict=True)
         for k, (top, ex, length) in enumerate(rows):
             if not self.rest:
-                if ex <= 0.0 and top <= 1.0 + _ROOT_TOL and length < best:
+                if _within(top, ex) and length < best:
                     best, k_best = length, k
                 elif ex <= 0.0 and 1.0 < top <= _REPAIR_BELOW and length * top < near:
                     near, k_near = length * top, k
@@ -190,7 +195,7 @@ class _Tracker(Tracker):
                 if y.sum() >= self.best_f:
                     return
                 r, excess = self.segment_ratios(y[None, :])
-                if r.max() <= 1.0 + _ROOT_TOL and excess[0] <= 0.0:
+                if _within(float(r.max()), float(excess[0])):
                     return
         finally:
             self._repairing = False
@@ -303,7 +308,7 @@ def _stretched(tracker: _Tracker, start: FloatArray) -> tuple[FloatArray, bool]:
         x = shape.copy()
         for _ in range(_STRETCHES):
             r, excess = tracker.segment_ratios(x[None, :])
-            if r.max() <= 1.0 + _ROOT_TOL and excess[0] <= 0.0:
+            if _within(float(r.max()), float(excess[0])):
                 return (x, True) if i == 0 else (start, False)
             if np.all(x >= problem.upper):
                 break

@@ -1,0 +1,28 @@
+"""Shared by the sensitivity tests: random walks, every (segment, joint, order) row, and the
+evaluator's per-interval peaks of those rows (the independent reference)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hstraj.spline.evaluator import PeakEvaluator
+
+KEYS = {1: "velocity", 2: "acceleration", 3: "jerk"}
+
+
+def walk(rng: np.random.Generator, n_via: int, n: int = 3) -> np.ndarray:
+    """Via points (n_via, n) [rad]: a random walk of steps in [-1, 1]."""
+    return np.cumsum(rng.uniform(-1.0, 1.0, (n_via, n)), axis=0)
+
+
+def all_rows(m: int, n: int) -> tuple[np.ndarray, ...]:
+    """Segment, joint and order (1..3) of every row of m segments and n joints."""
+    grid = np.meshgrid(np.arange(m), np.arange(n), np.arange(1, 4), indexing="ij")
+    return tuple(g.ravel() for g in grid)
+
+
+def evaluator_peaks(ev: PeakEvaluator, dts: np.ndarray, seg, jnt, order) -> np.ndarray:
+    """The evaluator's per-interval peaks (the max over the interval's pieces) (B, R)."""
+    pk = ev.peaks_batch(dts, per_segment=True)
+    return np.stack([pk[KEYS[int(o)]][:, s, j] for s, j, o in zip(seg, jnt, order, strict=True)],
+                    axis=1)
