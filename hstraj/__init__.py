@@ -18,9 +18,34 @@ them are first used.
 
 from __future__ import annotations
 
+import sys
+
+#: `python -m hstraj` or the `hstraj` script, not a library import.
+_ARGV0 = (sys.argv[:1] or [""])[0]
+_COMMAND_LINE = _ARGV0 == "-m" or _ARGV0.replace("\\", "/").rsplit("/", 1)[-1] == "hstraj"
+
 # `python -m hstraj` and the `hstraj` script run this file before any line of the command
 # line: an interrupt here is the command line's one line too (a library import re-raises).
 try:
+    #: Command line only: set when an interrupt came while hstraj loaded and Python ignored it
+    #: (raised inside importlib's module-lock callback: "Exception ignored in ..."); the
+    #: command line's `main` then stops as interrupted (`_note_ignored_interrupts`).
+    _INTERRUPTED_WHILE_LOADING: list[bool] = []
+
+    def _note_ignored_interrupts() -> None:
+        fallback = sys.unraisablehook
+
+        def hook(unraisable: sys.UnraisableHookArgs) -> None:
+            if isinstance(unraisable.exc_value, KeyboardInterrupt):
+                _INTERRUPTED_WHILE_LOADING.append(True)
+                return
+            fallback(unraisable)
+
+        sys.unraisablehook = hook
+
+    if _COMMAND_LINE:
+        _note_ignored_interrupts()
+
     import logging
 
     from hstraj._version import __version__
@@ -42,9 +67,7 @@ try:
     # The library logs to "hstraj.*" and leaves the handlers to the application (hstraj.logs).
     logging.getLogger("hstraj").addHandler(logging.NullHandler())
 except KeyboardInterrupt:  # pragma: no cover - depends on when the signal lands
-    import sys
-
-    if sys.argv[:1] == ["-m"] or sys.argv[0].replace("\\", "/").rsplit("/", 1)[-1] == "hstraj":
+    if _COMMAND_LINE:
         sys.stderr.write("hstraj: interrupted; no partial file was left behind\n")
         raise SystemExit(130) from None
     raise

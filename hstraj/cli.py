@@ -11,8 +11,10 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
@@ -183,8 +185,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args: argparse.Namespace | None = None
     previous: dict[int, Any] = {}
     _RECEIVED.clear()
+    hook = sys.unraisablehook
     try:  # the signal handlers too are set inside, so that any interrupt is one line
+        sys.unraisablehook = _unraisable(hook)
         previous = _on_signals()
+        if _loading_interrupted():
+            return _interrupted(signal.SIGINT)
         args = build_parser().parse_args(argv)
         from hstraj.logs import configure_cli_logging
 
@@ -219,6 +225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 3
     finally:
         _restore_signals(previous)
+        sys.unraisablehook = hook
 
 
 #: Signals received during the current `main` run (an interrupt inside a C extension's
@@ -249,6 +256,38 @@ def _on_signals() -> dict[int, Any]:
         except (ValueError, OSError, AttributeError):  # not the main thread, or no such signal
             pass
     return previous
+
+
+def _unraisable(fallback: Callable[[Any], object]) -> Callable[[Any], object]:
+    """A `sys.unraisablehook` under which an interrupt cannot be lost.
+
+    Python ignores an exception raised where nothing can catch it (a weakref callback, a
+    finaliser) and prints it as "Exception ignored in ...". A signal handled there, such as
+    importlib's module-lock callback while a module loads (seen under load, a signal 20 ms
+    after start), raised KeyboardInterrupt into it: a traceback was printed, and the command
+    went on and ended with status 0. This hook, for an interrupt of ours (noted in
+    `_RECEIVED`), prints nothing and has the signal sent again a millisecond later from
+    another thread, so that the handler raises in the code that runs then (sent from here,
+    it raised inside this hook, and was ignored again); anything else goes to the hook it
+    replaces.
+    """
+
+    def hook(unraisable: Any) -> object:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and _RECEIVED:
+            again = threading.Timer(1e-3, os.kill, (os.getpid(), _RECEIVED[-1]))
+            again.daemon = True
+            again.start()
+            return None
+        return fallback(unraisable)
+
+    return hook
+
+
+def _loading_interrupted() -> bool:
+    """Whether an interrupt came while hstraj loaded and Python ignored it (`hstraj`)."""
+    import hstraj
+
+    return bool(getattr(hstraj, "_INTERRUPTED_WHILE_LOADING", None))
 
 
 def _restore_signals(previous: dict[int, Any]) -> None:

@@ -808,8 +808,12 @@ def test_a_signal_at_start_up_is_at_most_one_line(command: str, sig: signal.Sign
     _, err = proc.communicate(timeout=60)
     if "Traceback" in err and str(Path(hstraj.__file__).parent) not in err:
         # Python's own start-up (site, .pth files, runpy finding the package), before any
-        # line of hstraj ran: its messages are not ours to shape
-        assert proc.returncode != 0, err
+        # line of hstraj ran: its messages are not ours to shape. Python may even ignore the
+        # interrupt there (raised inside importlib's module-lock callback: "Exception ignored
+        # in", and the command runs on to status 0: a few of over a thousand runs under load); once
+        # hstraj's import has begun, hstraj notes such an interrupt and the command stops
+        # (test_an_interrupt_ignored_while_hstraj_loads_stops_the_command)
+        assert proc.returncode != 0 or "Exception ignored in" in err, err
         return
     assert "Traceback" not in err, err
     assert len(err.strip().splitlines()) <= 1, err
@@ -843,3 +847,81 @@ def test_an_interrupt_a_library_turns_into_its_own_error_is_still_an_interrupt(
     assert _one_line(err) == f"hstraj: {word}; no partial file was left behind"
     # the handlers are restored: this process's SIGINT is Python's own again
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+@pytest.mark.parametrize(("sig", "code", "word"), [(signal.SIGINT, 130, "interrupted"),
+                                                    (signal.SIGTERM, 143, "terminated")])
+def test_an_interrupt_inside_a_callback_python_ignores_is_not_lost(
+    sig: int, code: int, word: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """A signal handled inside a weakref callback (importlib's module lock, 20 ms after
+    start, under load): Python printed "Exception ignored in ..." with a traceback and the
+    command went on to status 0. Now: one line and the interrupt's status, and the
+    unraisable hook is restored after."""
+    import weakref
+
+    import hstraj.cli as cli
+
+    def cmd_plan(args: object) -> int:
+        class Lock:
+            pass
+
+        lock = Lock()
+        # The callback runs at `del`; the handler raises inside it, where Python ignores it.
+        ref = weakref.ref(lock, lambda _: signal.raise_signal(sig))
+        del lock
+        assert ref() is None
+        time.sleep(5.0)  # the signal delivered again raises here
+        return 0
+
+    before = sys.unraisablehook
+    monkeypatch.setattr(cli, "_cmd_plan", cmd_plan)
+    assert main(["plan", str(_case(tmp_path)), "--out", str(tmp_path / "out")]) == code
+    err = capsys.readouterr().err
+    assert _one_line(err) == f"hstraj: {word}; no partial file was left behind", err
+    assert "Exception ignored" not in err
+    assert sys.unraisablehook is before
+
+
+def test_the_unraisable_hook_passes_on_what_is_not_an_interrupt() -> None:
+    """Any other ignored exception (or an interrupt not of ours) goes to the hook replaced."""
+    import hstraj.cli as cli
+
+    seen: list[object] = []
+    hook = cli._unraisable(seen.append)
+    cli._RECEIVED.clear()
+
+    class Args:
+        exc_value: BaseException = ValueError("x")
+
+    hook(Args())
+    Args.exc_value = KeyboardInterrupt()
+    hook(Args())  # nothing received: not ours
+    assert len(seen) == 2
+
+
+def test_an_interrupt_ignored_while_hstraj_loads_stops_the_command(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Before the command line's handlers are set, Python's own SIGINT handler raised inside
+    importlib's module-lock callback (seen under load: status 0, a traceback, the plan run
+    in full). hstraj's import, as the command line, notes such an interrupt, and `main`
+    stops at once: one line, status 130, nothing written."""
+    import hstraj.cli as cli
+
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)  # restored after
+    monkeypatch.setattr(hstraj, "_INTERRUPTED_WHILE_LOADING", [])
+    hstraj._note_ignored_interrupts()
+
+    class Ignored:
+        exc_value: BaseException = KeyboardInterrupt()
+
+    sys.unraisablehook(Ignored())  # type: ignore[arg-type]  # what Python calls
+    assert hstraj._INTERRUPTED_WHILE_LOADING == [True]
+    monkeypatch.setattr(cli, "_cmd_plan", lambda args: pytest.fail("planned anyway"))
+    out = tmp_path / "out"
+    assert main(["plan", str(_case(tmp_path)), "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert _one_line(err) == "hstraj: interrupted; no partial file was left behind"
+    assert not out.exists()
