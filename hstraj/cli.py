@@ -247,6 +247,9 @@ def _on_signals() -> dict[int, Any]:
 
     def handler(signum: int, frame: Any) -> None:
         _RECEIVED.append(signum)
+        if _inside_quiet(frame):  # raised there, it would be ignored: later, elsewhere
+            _send_again(signum)
+            return
         raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
     previous: dict[int, Any] = {}
@@ -266,21 +269,39 @@ def _unraisable(fallback: Callable[[Any], object]) -> Callable[[Any], object]:
     importlib's module-lock callback while a module loads (seen under load, a signal 20 ms
     after start), raised KeyboardInterrupt into it: a traceback was printed, and the command
     went on and ended with status 0. This hook, for an interrupt of ours (noted in
-    `_RECEIVED`), prints nothing and has the signal sent again a millisecond later from
-    another thread, so that the handler raises in the code that runs then (sent from here,
-    it raised inside this hook, and was ignored again); anything else goes to the hook it
-    replaces.
+    `_RECEIVED`), prints nothing and has the signal sent again (`_send_again`); anything
+    else goes to the hook it replaces. While the hook runs, the handler does not raise
+    (an exception escaping the hook is ignored too) but sends the signal again.
     """
 
     def hook(unraisable: Any) -> object:
         if isinstance(unraisable.exc_value, KeyboardInterrupt) and _RECEIVED:
-            again = threading.Timer(1e-3, os.kill, (os.getpid(), _RECEIVED[-1]))
-            again.daemon = True
-            again.start()
+            _send_again(_RECEIVED[-1])
             return None
         return fallback(unraisable)
 
+    _QUIET.add(hook.__code__)
     return hook
+
+
+#: Code of the functions inside which the handler must not raise (`_unraisable`'s hooks).
+_QUIET: set[Any] = set()
+
+
+def _send_again(signum: int) -> None:
+    """Send this process signum again a millisecond from now, from another thread."""
+    again = threading.Timer(1e-3, os.kill, (os.getpid(), signum))
+    again.daemon = True
+    again.start()
+
+
+def _inside_quiet(frame: Any) -> bool:
+    """Whether frame runs inside one of `_QUIET`'s functions (it or a caller)."""
+    while frame is not None:
+        if frame.f_code in _QUIET:
+            return True
+        frame = frame.f_back
+    return False
 
 
 def _loading_interrupted() -> bool:

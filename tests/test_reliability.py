@@ -925,3 +925,39 @@ def test_an_interrupt_ignored_while_hstraj_loads_stops_the_command(
     err = capsys.readouterr().err
     assert _one_line(err) == "hstraj: interrupted; no partial file was left behind"
     assert not out.exists()
+
+
+def test_the_handler_does_not_raise_inside_the_hook_but_sends_again(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A signal handled while the unraisable hook runs (or what it calls) would raise inside
+    it, where Python ignores that too: the handler notes it and has it sent again instead;
+    anywhere else it raises."""
+    import hstraj.cli as cli
+
+    sent: list[int] = []
+    monkeypatch.setattr(cli, "_send_again", sent.append)
+    inner: list[object] = []
+
+    def fallback(unraisable: object) -> None:  # called by the hook: a frame inside it
+        inner.append(sys._getframe())
+
+    hook = cli._unraisable(fallback)
+
+    class Other:
+        exc_value: BaseException = ValueError("x")
+
+    hook(Other())
+    previous = cli._on_signals()
+    try:
+        handler = signal.getsignal(signal.SIGINT)
+        assert callable(handler)
+        cli._RECEIVED.clear()
+        assert cli._inside_quiet(inner[0]) and not cli._inside_quiet(sys._getframe())
+        handler(signal.SIGINT, inner[0])  # inside the hook: no raise, sent again
+        assert sent == [signal.SIGINT] and cli._RECEIVED == [signal.SIGINT]
+        with pytest.raises(KeyboardInterrupt):
+            handler(signal.SIGINT, sys._getframe())
+    finally:
+        cli._restore_signals(previous)
+        cli._RECEIVED.clear()
