@@ -20,9 +20,21 @@ from __future__ import annotations
 
 import sys
 
-#: `python -m hstraj` or the `hstraj` script, not a library import.
-_ARGV0 = (sys.argv[:1] or [""])[0]
-_COMMAND_LINE = _ARGV0 == "-m" or _ARGV0.replace("\\", "/").rsplit("/", 1)[-1] == "hstraj"
+
+def _command_line(argv: list[str], orig_argv: list[str]) -> bool:
+    """Whether this import is `python -m hstraj`'s or the `hstraj` script's, not a library's.
+
+    ``python -m`` sets argv[0] to "-m" while it imports the package, whichever the module
+    (``python -m mytool`` importing hstraj too): orig_argv says which.
+    """
+    first = (argv[:1] or [""])[0]
+    if first == "-m":
+        pairs = zip(orig_argv, orig_argv[1:], strict=False)
+        return "-mhstraj" in orig_argv or any(a == "-m" and b == "hstraj" for a, b in pairs)
+    return first.replace("\\", "/").rsplit("/", 1)[-1] == "hstraj"
+
+
+_COMMAND_LINE = _command_line(sys.argv, list(getattr(sys, "orig_argv", [])))
 
 # `python -m hstraj` and the `hstraj` script run this file before any line of the command
 # line: an interrupt here is the command line's one line too (a library import re-raises).

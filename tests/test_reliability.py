@@ -961,3 +961,17 @@ def test_the_handler_does_not_raise_inside_the_hook_but_sends_again(
     finally:
         cli._restore_signals(previous)
         cli._RECEIVED.clear()
+
+
+@pytest.mark.parametrize(("argv", "orig", "expected"), [
+    (["-m", "plan"], ["python", "-m", "hstraj", "plan"], True),
+    (["-m"], ["python", "-X", "dev", "-mhstraj"], True),
+    (["/usr/bin/hstraj", "plan"], ["python", "/usr/bin/hstraj", "plan"], True),
+    (["-m", "x"], ["python", "-m", "mytool", "x"], False),  # a tool importing hstraj
+    (["script.py"], ["python", "script.py"], False),
+    ([], [], False),  # embedded Python
+])
+def test_the_command_line_is_told_from_a_library_import(
+    argv: list[str], orig: list[str], expected: bool,
+) -> None:
+    assert hstraj._command_line(argv, orig) is expected
