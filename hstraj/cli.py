@@ -19,6 +19,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
+import hstraj
 from hstraj._version import __version__
 from hstraj.errors import HstrajError, OutputError
 from hstraj.io.outputs import (
@@ -187,9 +188,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     _RECEIVED.clear()
     hook = sys.unraisablehook
     try:  # the signal handlers too are set inside, so that any interrupt is one line
-        sys.unraisablehook = _unraisable(hook)
+        sys.unraisablehook = _KeepInterrupts(hook)
         previous = _on_signals()
-        if _loading_interrupted():
+        if hstraj._INTERRUPTED_WHILE_LOADING:  # an interrupt Python ignored while we loaded
             return _interrupted(signal.SIGINT)
         args = build_parser().parse_args(argv)
         from hstraj.logs import configure_cli_logging
@@ -247,7 +248,7 @@ def _on_signals() -> dict[int, Any]:
 
     def handler(signum: int, frame: Any) -> None:
         _RECEIVED.append(signum)
-        if _inside_quiet(frame):  # raised there, it would be ignored: later, elsewhere
+        if _inside_hook(frame):  # raised there, it would be ignored: later, elsewhere
             _send_again(signum)
             return
         raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
@@ -261,7 +262,7 @@ def _on_signals() -> dict[int, Any]:
     return previous
 
 
-def _unraisable(fallback: Callable[[Any], object]) -> Callable[[Any], object]:
+class _KeepInterrupts:
     """A `sys.unraisablehook` under which an interrupt cannot be lost.
 
     Python ignores an exception raised where nothing can catch it (a weakref callback, a
@@ -271,21 +272,18 @@ def _unraisable(fallback: Callable[[Any], object]) -> Callable[[Any], object]:
     went on and ended with status 0. This hook, for an interrupt of ours (noted in
     `_RECEIVED`), prints nothing and has the signal sent again (`_send_again`); anything
     else goes to the hook it replaces. While the hook runs, the handler does not raise
-    (an exception escaping the hook is ignored too) but sends the signal again.
+    (an exception escaping the hook is ignored too) but sends the signal again
+    (`_inside_hook`).
     """
 
-    def hook(unraisable: Any) -> object:
+    def __init__(self, fallback: Callable[[Any], object]) -> None:
+        self.fallback = fallback
+
+    def __call__(self, unraisable: Any) -> object:
         if isinstance(unraisable.exc_value, KeyboardInterrupt) and _RECEIVED:
             _send_again(_RECEIVED[-1])
             return None
-        return fallback(unraisable)
-
-    _QUIET.add(hook.__code__)
-    return hook
-
-
-#: Code of the functions inside which the handler must not raise (`_unraisable`'s hooks).
-_QUIET: set[Any] = set()
+        return self.fallback(unraisable)
 
 
 def _send_again(signum: int) -> None:
@@ -295,20 +293,13 @@ def _send_again(signum: int) -> None:
     again.start()
 
 
-def _inside_quiet(frame: Any) -> bool:
-    """Whether frame runs inside one of `_QUIET`'s functions (it or a caller)."""
+def _inside_hook(frame: Any) -> bool:
+    """Whether frame runs inside a `_KeepInterrupts` hook (it or a caller)."""
     while frame is not None:
-        if frame.f_code in _QUIET:
+        if frame.f_code is _KeepInterrupts.__call__.__code__:
             return True
         frame = frame.f_back
     return False
-
-
-def _loading_interrupted() -> bool:
-    """Whether an interrupt came while hstraj loaded and Python ignored it (`hstraj`)."""
-    import hstraj
-
-    return bool(getattr(hstraj, "_INTERRUPTED_WHILE_LOADING", None))
 
 
 def _restore_signals(previous: dict[int, Any]) -> None:

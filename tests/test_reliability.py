@@ -889,7 +889,7 @@ def test_the_unraisable_hook_passes_on_what_is_not_an_interrupt() -> None:
     import hstraj.cli as cli
 
     seen: list[object] = []
-    hook = cli._unraisable(seen.append)
+    hook = cli._KeepInterrupts(seen.append)
     cli._RECEIVED.clear()
 
     class Args:
@@ -942,7 +942,7 @@ def test_the_handler_does_not_raise_inside_the_hook_but_sends_again(
     def fallback(unraisable: object) -> None:  # called by the hook: a frame inside it
         inner.append(sys._getframe())
 
-    hook = cli._unraisable(fallback)
+    hook = cli._KeepInterrupts(fallback)
 
     class Other:
         exc_value: BaseException = ValueError("x")
@@ -953,7 +953,7 @@ def test_the_handler_does_not_raise_inside_the_hook_but_sends_again(
         handler = signal.getsignal(signal.SIGINT)
         assert callable(handler)
         cli._RECEIVED.clear()
-        assert cli._inside_quiet(inner[0]) and not cli._inside_quiet(sys._getframe())
+        assert cli._inside_hook(inner[0]) and not cli._inside_hook(sys._getframe())
         handler(signal.SIGINT, inner[0])  # inside the hook: no raise, sent again
         assert sent == [signal.SIGINT] and cli._RECEIVED == [signal.SIGINT]
         with pytest.raises(KeyboardInterrupt):
