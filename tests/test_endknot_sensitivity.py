@@ -15,7 +15,14 @@ from hstraj.spline.endknot_sensitivity import EndKnotSensitivity
 from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.timing.limits import Boundary
 
-from .sensitivity_rows import KEYS, all_rows, evaluator_peaks, walk
+from .sensitivity_rows import (
+    KEYS,
+    all_rows,
+    assert_ratio_gradient_matches,
+    evaluator_jacobian,
+    evaluator_peaks,
+    walk,
+)
 
 
 def _boundary(rng: np.random.Generator, rest: bool, n: int = 3) -> Boundary | None:
@@ -67,10 +74,7 @@ def test_jacobian_matches_dense_finite_differences(
     ev = PeakEvaluator(q, 3, b, extra_knots=True)
     np.testing.assert_allclose(res.peak, evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0],
                                rtol=1e-10, atol=1e-12)
-    h = 1e-6 * dt
-    plus = evaluator_peaks(ev, dt + np.diag(h), seg, jnt, order)
-    minus = evaluator_peaks(ev, dt - np.diag(h), seg, jnt, order)
-    fd = ((plus - minus) / (2 * h[:, None])).T  # (rows, m)
+    fd = evaluator_jacobian(ev, dt, seg, jnt, order)  # (rows, m)
     scale = np.abs(fd).max(axis=1, keepdims=True)
     noise = 1e-8 * res.peak[:, None] + 1e-12  # a peak at a fixed end value: rounding only
     err = np.abs(res.jacobian.toarray() - fd)
@@ -94,16 +98,7 @@ def test_ratio_gradient_matches_dense_finite_differences(
     w = rng.uniform(0.0, 1.0, seg.size)
     rho, grad = sens.ratio_gradient(dt, seg, jnt, order, res.tau, scale, w)
     ev = PeakEvaluator(q, 3, b, extra_knots=True)
-    np.testing.assert_allclose(
-        rho, (evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
-        rtol=1e-10)
-    h = 1e-6 * dt
-
-    def lagrangian(dts: np.ndarray) -> np.ndarray:
-        return ((evaluator_peaks(ev, dts, seg, jnt, order) / scale) ** (1.0 / order)) @ w
-
-    fd = (lagrangian(dt + np.diag(h)) - lagrangian(dt - np.diag(h))) / (2 * h)
-    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
+    assert_ratio_gradient_matches(ev, dt, (seg, jnt, order), scale, w, rho, grad)
     # the gradient is the weighted sum of the Jacobian's rows, by two different solves
     jw = (res.jacobian.T @ (w * rho / (order * res.peak)))
     np.testing.assert_allclose(grad, jw, rtol=1e-9, atol=1e-12 * np.abs(jw).max())

@@ -16,7 +16,13 @@ from hstraj.spline.evaluator import PeakEvaluator
 from hstraj.spline.sensitivity import PeakSensitivity
 from hstraj.timing.limits import Boundary
 
-from .sensitivity_rows import all_rows, evaluator_peaks, walk
+from .sensitivity_rows import (
+    all_rows,
+    assert_ratio_gradient_matches,
+    evaluator_jacobian,
+    evaluator_peaks,
+    walk,
+)
 
 
 def _boundary(rng: np.random.Generator, degree: int, n: int = 3) -> Boundary:
@@ -78,10 +84,7 @@ def test_jacobian_matches_dense_finite_differences(
     ev = PeakEvaluator(q, degree, b)
     np.testing.assert_allclose(res.peak, evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0],
                                rtol=1e-11, atol=1e-13)
-    h = 1e-6 * dt
-    plus = evaluator_peaks(ev, dt + np.diag(h), seg, jnt, order)
-    minus = evaluator_peaks(ev, dt - np.diag(h), seg, jnt, order)
-    fd = ((plus - minus) / (2 * h[:, None])).T  # (rows, m)
+    fd = evaluator_jacobian(ev, dt, seg, jnt, order)  # (rows, m)
     scale = np.abs(fd).max(axis=1, keepdims=True)
     # A peak at a fixed boundary value (|v0|, |a1| ...) has zero derivative; its differences
     # are rounding, about 1e-16 peak / h: the absolute tolerance is 100 times that.
@@ -165,16 +168,7 @@ def test_ratio_gradient_matches_dense_finite_differences(
     w = rng.uniform(0.0, 1.0, seg.size)
     rho, grad = sens.ratio_gradient(dt, seg, jnt, order, at, scale, w)
     ev = PeakEvaluator(q, degree, b)
-    np.testing.assert_allclose(
-        rho, (evaluator_peaks(ev, dt[None, :], seg, jnt, order)[0] / scale) ** (1.0 / order),
-        rtol=1e-10)
-    h = 1e-6 * dt
-
-    def lagrangian(dts: np.ndarray) -> np.ndarray:
-        return ((evaluator_peaks(ev, dts, seg, jnt, order) / scale) ** (1.0 / order)) @ w
-
-    fd = (lagrangian(dt + np.diag(h)) - lagrangian(dt - np.diag(h))) / (2 * h)
-    np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-8 * np.abs(fd).max())
+    assert_ratio_gradient_matches(ev, dt, (seg, jnt, order), scale, w, rho, grad)
 
 
 @pytest.mark.parametrize("degree", [3, 5])
